@@ -1,0 +1,2 @@
+//! `sitetwin-tracking`: from camera detections to tracks (being written).
+#![deny(missing_docs)]
