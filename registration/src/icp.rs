@@ -1,0 +1,205 @@
+//! Iterative closest point, fine registration on the full clouds.
+//!
+//! Each iteration: every source point (moved by the current estimate) looks up its nearest target
+//! point in parallel (rayon over the k-d tree); pairs farther than the current maximum correspondence
+//! distance are dropped; the rest are weighted by the robust kernel (scale = `kernel_ratio` × that
+//! distance) and one step is solved — point-to-plane (Gauss–Newton on the target normals) or
+//! point-to-point (weighted Umeyama). The distance follows a **coarse-to-fine schedule**: each entry
+//! of `distances` runs until the convergence criteria hold, then the next, smaller one starts from
+//! there. A start a metre off converges because the first distance sees a metre; the last one sets
+//! the accuracy, because far pairs no longer pull.
+//!
+//! Stopping (as Open3D's `ICPConvergenceCriteria`, whose "relative" tolerances are absolute changes):
+//! a stage ends when fitness and inlier RMSE of the correspondence set both change by less than their
+//! tolerance, or the step is below 1e-7 rad and 1e-7 × distance, or after `max_iterations`.
+
+use nalgebra::{Matrix4, Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::error::{RegistrationError, Result};
+use crate::estimation::{point_to_plane_step, weighted_rigid};
+use crate::pose::{rotation_angle, transform_point};
+use crate::robust_kernel::RobustKernel;
+use crate::search::KdTree;
+
+/// The error metric minimised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IcpMethod {
+    /// Point-to-plane (needs target normals); the default.
+    PointToPlane,
+    /// Point-to-point.
+    PointToPoint,
+}
+
+/// When a stage stops (defaults as Open3D: 1e-6, 1e-6, 30).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConvergenceCriteria {
+    /// Stop when fitness changes by less than this.
+    pub relative_fitness: f64,
+    /// Stop when inlier RMSE changes by less than this (metres).
+    pub relative_rmse: f64,
+    /// Most iterations per stage.
+    pub max_iterations: usize,
+}
+
+impl Default for ConvergenceCriteria {
+    fn default() -> Self {
+        ConvergenceCriteria { relative_fitness: 1e-6, relative_rmse: 1e-6, max_iterations: 30 }
+    }
+}
+
+/// ICP options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpParams {
+    /// Error metric (default point-to-plane).
+    pub method: IcpMethod,
+    /// Maximum correspondence distances, coarse to fine, metres (default `[2.0, 1.0, 0.5, 0.25]`; the
+    /// pipeline uses 4, 2, 1 and 0.5 voxels).
+    pub distances: Vec<f64>,
+    /// Robust kernel; its scale is replaced by `kernel_ratio` × the stage's distance (default Tukey).
+    pub kernel: RobustKernel,
+    /// Kernel scale relative to the stage's distance (default 1.0).
+    pub kernel_ratio: f64,
+    /// Per-stage stopping rule.
+    pub criteria: ConvergenceCriteria,
+}
+
+impl Default for IcpParams {
+    fn default() -> Self {
+        IcpParams {
+            method: IcpMethod::PointToPlane,
+            distances: vec![2.0, 1.0, 0.5, 0.25],
+            kernel: RobustKernel::Tukey(1.0),
+            kernel_ratio: 1.0,
+            criteria: ConvergenceCriteria::default(),
+        }
+    }
+}
+
+/// What one stage of the schedule did.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct IcpStage {
+    /// Maximum correspondence distance, metres.
+    pub distance: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// True when the criteria stopped it (not the iteration cap).
+    pub converged: bool,
+    /// Share of source points with a correspondence at the end.
+    pub fitness: f64,
+    /// RMS correspondence distance at the end, metres.
+    pub inlier_rmse: f64,
+}
+
+/// ICP outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpResult {
+    /// Final transform taking source points onto the target.
+    pub transform: Matrix4<f64>,
+    /// One entry per schedule stage.
+    pub stages: Vec<IcpStage>,
+    /// Conditioning of the last point-to-plane system (smallest/largest scaled eigenvalue; 1 for
+    /// point-to-point, where it is not computed). Near 0: some motion is unconstrained.
+    pub conditioning: f64,
+}
+
+impl IcpResult {
+    /// True when the last stage ended by the criteria.
+    pub fn converged(&self) -> bool {
+        self.stages.last().is_some_and(|s| s.converged)
+    }
+}
+
+/// Runs ICP from `init`. `dst_normals` is required for point-to-plane (same length as the tree's
+/// points; zero normals are skipped).
+pub fn icp(
+    src: &[Point3<f64>],
+    dst: &[Point3<f64>],
+    dst_tree: &KdTree,
+    dst_normals: Option<&[Vector3<f64>]>,
+    init: &Matrix4<f64>,
+    params: &IcpParams,
+) -> Result<IcpResult> {
+    if src.len() < 6 || dst.len() < 6 {
+        return Err(RegistrationError::InvalidInput(format!("ICP needs at least 6 points per cloud, got {} and {}", src.len(), dst.len())));
+    }
+    if params.distances.is_empty() || params.distances.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
+        return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
+    }
+    if params.criteria.max_iterations == 0 {
+        return Err(RegistrationError::InvalidParameter("ICP max_iterations must be at least 1".into()));
+    }
+    let normals = match (params.method, dst_normals) {
+        (IcpMethod::PointToPlane, Some(n)) if n.len() == dst.len() => Some(n),
+        (IcpMethod::PointToPlane, _) => {
+            return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
+        }
+        (IcpMethod::PointToPoint, _) => None,
+    };
+    let mut t = *init;
+    let mut stages = Vec::new();
+    let mut conditioning = 1.0;
+    for &dist in &params.distances {
+        let kernel = params.kernel.with_scale(params.kernel_ratio * dist);
+        let d2 = dist * dist;
+        let (mut prev_fit, mut prev_rmse) = (-1.0, -1.0);
+        let mut stage = IcpStage { distance: dist, iterations: 0, converged: false, fitness: 0.0, inlier_rmse: 0.0 };
+        for _ in 0..params.criteria.max_iterations {
+            let pairs: Vec<(Point3<f64>, usize, f64)> = src
+                .par_iter()
+                .filter_map(|p| {
+                    let q = transform_point(&t, p);
+                    let n = dst_tree.nearest(&q)?;
+                    (n.dist_sq <= d2).then_some((q, n.index, n.dist_sq))
+                })
+                .collect();
+            let fit = pairs.len() as f64 / src.len() as f64;
+            let rmse = if pairs.is_empty() { 0.0 } else { (pairs.iter().map(|x| x.2).sum::<f64>() / pairs.len() as f64).sqrt() };
+            stage.fitness = fit;
+            stage.inlier_rmse = rmse;
+            if (fit - prev_fit).abs() < params.criteria.relative_fitness && (rmse - prev_rmse).abs() < params.criteria.relative_rmse {
+                stage.converged = true;
+                break;
+            }
+            prev_fit = fit;
+            prev_rmse = rmse;
+            stage.iterations += 1;
+            let delta = match normals {
+                Some(nrm) => {
+                    let terms = pairs.iter().filter_map(|&(q, j, _)| {
+                        let n = nrm[j];
+                        if n == Vector3::zeros() {
+                            return None;
+                        }
+                        let r = n.dot(&(q - dst[j]));
+                        Some((q, dst[j], n, kernel.weight(r)))
+                    });
+                    let step = point_to_plane_step(terms);
+                    match step {
+                        Some(s) => {
+                            conditioning = s.conditioning;
+                            s.delta.to_homogeneous()
+                        }
+                        None => break,
+                    }
+                }
+                None => {
+                    let terms = pairs.iter().map(|&(q, j, d)| (q, dst[j], kernel.weight(d.sqrt())));
+                    match weighted_rigid(terms) {
+                        Some(s) => s.to_matrix(),
+                        None => break,
+                    }
+                }
+            };
+            t = delta * t;
+            let ang = rotation_angle(&delta.fixed_view::<3, 3>(0, 0).into_owned());
+            let tr = delta.fixed_view::<3, 1>(0, 3).norm();
+            if ang < 1e-7 && tr < 1e-7 * dist.max(1.0) {
+                stage.converged = true;
+                break;
+            }
+        }
+        stages.push(stage);
+    }
+    Ok(IcpResult { transform: t, stages, conditioning })
+}

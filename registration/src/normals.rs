@@ -1,0 +1,165 @@
+//! Surface normals by principal component analysis over each point's neighbourhood.
+//!
+//! As Open3D's `EstimateNormals` with `KDTreeSearchParamHybrid(radius, max_nn)`: the neighbours of a
+//! point are its `max_nn` nearest within `radius` (the point itself included), the normal is the
+//! eigenvector of their covariance with the smallest eigenvalue. A point with fewer than three
+//! neighbours gets no normal (the zero vector), which later stages skip.
+//!
+//! PCA fixes a normal's line, not its sign. FPFH depends on the sign, so the two clouds of a pair
+//! must follow one rule: every normal is flipped to face a viewpoint, by default one cloud-extent
+//! above the cloud's centroid ("seen from above the middle"). That rule is right for aerial and
+//! drone clouds (ground normals up), and for a scan whose sensor sits near the middle of its cloud
+//! (walls face the sensor). Open3D leaves signs as its eigen-solver returns them.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::search::KdTree;
+
+/// Where normals are made to face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Orientation {
+    /// Towards a point one largest-extent above the cloud's centroid (the default).
+    AboveCentroid,
+    /// Towards a fixed viewpoint (e.g. a TLS station's position), in the cloud's coordinates.
+    Viewpoint(Point3<f64>),
+    /// Leave the sign as PCA gives it.
+    None,
+}
+
+/// Neighbourhood and orientation of the normal estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalParams {
+    /// Search radius in metres (default 1.0; the pipeline uses 2 × voxel, as Open3D's tutorial).
+    pub radius: f64,
+    /// Most neighbours used (default 30, as Open3D's tutorial).
+    pub max_nn: usize,
+    /// Sign rule (default [`Orientation::AboveCentroid`]).
+    pub orientation: Orientation,
+}
+
+impl Default for NormalParams {
+    fn default() -> Self {
+        NormalParams { radius: 1.0, max_nn: 30, orientation: Orientation::AboveCentroid }
+    }
+}
+
+/// Unit normals of `points` (zero where a point has under three neighbours), using `tree` built over
+/// the same `points`.
+pub fn estimate_normals(points: &[Point3<f64>], tree: &KdTree, params: &NormalParams) -> Vec<Vector3<f64>> {
+    let viewpoint = match params.orientation {
+        Orientation::AboveCentroid => Some(above_centroid(points)),
+        Orientation::Viewpoint(v) => Some(v),
+        Orientation::None => None,
+    };
+    points
+        .par_iter()
+        .map(|p| {
+            let nb = tree.knn_within(p, params.max_nn.max(3), params.radius);
+            if nb.len() < 3 {
+                return Vector3::zeros();
+            }
+            let n = pca_normal(nb.iter().map(|n| &points[n.index]));
+            match (n, viewpoint) {
+                (Some(n), Some(v)) if n.dot(&(v - p)) < 0.0 => -n,
+                (Some(n), _) => n,
+                (None, _) => Vector3::zeros(),
+            }
+        })
+        .collect()
+}
+
+/// The viewpoint of [`Orientation::AboveCentroid`].
+pub fn above_centroid(points: &[Point3<f64>]) -> Point3<f64> {
+    if points.is_empty() {
+        return Point3::origin();
+    }
+    let mut min = Vector3::repeat(f64::INFINITY);
+    let mut max = Vector3::repeat(f64::NEG_INFINITY);
+    let mut sum = Vector3::zeros();
+    let origin = points[0].coords;
+    for p in points {
+        min = min.inf(&p.coords);
+        max = max.sup(&p.coords);
+        sum += p.coords - origin;
+    }
+    let c = origin + sum / points.len() as f64;
+    Point3::from(c + Vector3::new(0.0, 0.0, (max - min).max()))
+}
+
+/// Smallest-eigenvalue eigenvector of the neighbourhood covariance, or `None` for a degenerate
+/// neighbourhood (all points identical).
+pub fn pca_normal<'a>(pts: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Option<Vector3<f64>> {
+    let (cov, _) = covariance(pts)?;
+    let eig = cov.symmetric_eigen();
+    let (mut imin, mut imax) = (0, 0);
+    for i in 1..3 {
+        if eig.eigenvalues[i] < eig.eigenvalues[imin] {
+            imin = i;
+        }
+        if eig.eigenvalues[i] > eig.eigenvalues[imax] {
+            imax = i;
+        }
+    }
+    if eig.eigenvalues[imax] <= 0.0 {
+        return None;
+    }
+    let n = eig.eigenvectors.column(imin).into_owned();
+    let norm = n.norm();
+    (norm > 0.0).then(|| n / norm)
+}
+
+/// Covariance (divided by n) and mean of a set of points; `None` when empty.
+pub fn covariance<'a>(pts: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Option<(Matrix3<f64>, Point3<f64>)> {
+    let mut it = pts.clone();
+    let first = it.next()?.coords;
+    let mut n = 0usize;
+    let mut sum = Vector3::zeros();
+    for p in pts.clone() {
+        sum += p.coords - first;
+        n += 1;
+    }
+    let mean = sum / n as f64;
+    let mut cov = Matrix3::zeros();
+    for p in pts {
+        let d = p.coords - first - mean;
+        cov += d * d.transpose();
+    }
+    Some((cov / n as f64, Point3::from(first + mean)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_normals_are_the_plane_normal_facing_the_viewpoint() {
+        // A tilted plane z = 0.5 x; its unit normal is (-0.5, 0, 1)/|.|.
+        let mut pts = Vec::new();
+        for i in 0..30 {
+            for j in 0..30 {
+                let (x, y) = (i as f64 * 0.1, j as f64 * 0.1);
+                pts.push(Point3::new(x, y, 0.5 * x));
+            }
+        }
+        let tree = KdTree::new(&pts);
+        let params = NormalParams { radius: 0.35, ..Default::default() };
+        let normals = estimate_normals(&pts, &tree, &params);
+        let expect = Vector3::new(-0.5, 0.0, 1.0).normalize();
+        for n in &normals {
+            assert!((n - expect).norm() < 1e-9, "{n:?}");
+        }
+        let down = NormalParams { orientation: Orientation::Viewpoint(Point3::new(0.0, 0.0, -100.0)), ..params };
+        assert!(estimate_normals(&pts, &tree, &down).iter().all(|n| (n + expect).norm() < 1e-9));
+    }
+
+    #[test]
+    fn isolated_and_identical_points_get_no_normal() {
+        let pts = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(10.0, 0.0, 0.0)];
+        let tree = KdTree::new(&pts);
+        assert!(estimate_normals(&pts, &tree, &NormalParams::default()).iter().all(|n| n.norm() == 0.0));
+        let same = vec![Point3::new(1.0, 1.0, 1.0); 10];
+        let tree = KdTree::new(&same);
+        assert!(estimate_normals(&same, &tree, &NormalParams::default()).iter().all(|n| n.norm() == 0.0));
+    }
+}
