@@ -34,4 +34,5 @@ pub mod voxel;
 
 pub use cloud::{Bounds, PointCloud};
 pub use error::RegistrationError;
+pub use io::{CloudSummary, Format, IoError};
 pub use pipeline::{align, Convergence, RegistrationResult, Settings, VoxelSize};
