@@ -396,9 +396,12 @@ impl PointSource for PcdSource {
                     for (fi, f) in fields.iter().enumerate() {
                         let tok = toks[t];
                         if Some(fi) == map.rgb {
-                            packed_v = Some(match f.kind {
-                                Kind::F => number(tok).map(|v| (v as f32).to_bits()),
-                                _ => tok.parse::<u32>().ok(),
+                            // PCL writes packed colour as an integer in ascii; a float token
+                            // carries the bits of the float.
+                            packed_v = Some(match (f.kind, tok.parse::<u32>()) {
+                                (_, Ok(v)) => Some(v),
+                                (Kind::F, Err(_)) => number(tok).map(|v| (v as f32).to_bits()),
+                                _ => None,
                             }
                             .ok_or_else(|| bad(format!("line {line_no}: colour {tok:?} is not a number")))?);
                         } else if f.count == 1 {
