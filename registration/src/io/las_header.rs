@@ -129,6 +129,11 @@ pub(crate) fn read_header<R: Read + Seek>(r: &mut R, file_len: u64) -> Result<La
         let n64 = le_u64(&h, 247);
         if legacy == 0 {
             declared = n64;
+        } else if legacy != n64 {
+            return Err(IoError::corrupt(
+                fmt,
+                format!("the header's two point counts disagree: the legacy field says {legacy}, the LAS 1.4 field {n64}"),
+            ));
         }
         let count = le_u32(&h, 243);
         let start = le_u64(&h, 235);

@@ -22,7 +22,7 @@ use crate::cloud::{Bounds, PointCloud};
 /// Largest slab read at once, whatever the record length.
 const SLAB_BYTES: usize = 8 << 20;
 
-type LazDecoder = laz::LasZipDecompressor<'static, BufReader<Counted<File>>>;
+type LazDecoder = laz::LasZipDecompressor<'static, BufReader<Counted<LazTail>>>;
 
 enum Body {
     Plain { file: File },
@@ -100,9 +100,15 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader) -> Result<Body, IoErro
             format!("the LASzip VLR describes {}-byte points but the header says {}", vlr.items_size(), header.record_len),
         ));
     }
-    check_chunk_table(&mut file, len, header)?;
-    file.seek(SeekFrom::Start(header.offset_to_points))?;
-    let (counted, pos) = Counted::new(file);
+    let table_ok = check_chunk_table(&mut file, len, header)?;
+    if !table_ok && vlr.uses_variable_size_chunks() {
+        return Err(IoError::truncated(fmt, "the LAZ chunk table is missing, and this file's variable-size chunks need it"));
+    }
+    let start = header.offset_to_points;
+    file.seek(SeekFrom::Start(start))?;
+    let tail = LazTail { file, len, start, patch: !table_ok, pos: start };
+    let (counted, pos) = Counted::new(tail);
+    pos.store(start, Ordering::Relaxed);
     let reader = BufReader::with_capacity(1 << 16, counted);
     let made = catch_unwind(AssertUnwindSafe(|| laz::LasZipDecompressor::new(reader, vlr)));
     match made {
@@ -123,8 +129,9 @@ fn laz_error(e: laz::LasZipError, what: &str) -> IoError {
 }
 
 /// The chunk table's entry count becomes an allocation inside `laz`; refuse counts the file cannot
-/// hold (every chunk takes at least one byte and one point) before `laz` sees them.
-fn check_chunk_table(file: &mut File, len: u64, header: &LasHeader) -> Result<(), IoError> {
+/// hold (every chunk takes at least one byte and one point) before `laz` sees them. Returns whether
+/// a table is present (false for a file cut before its table, i.e. a truncated upload).
+fn check_chunk_table(file: &mut File, len: u64, header: &LasHeader) -> Result<bool, IoError> {
     let start = header.offset_to_points;
     if start + 8 > len {
         return Err(IoError::truncated(Format::Laz, "the file ends before the compressed point data"));
@@ -139,12 +146,12 @@ fn check_chunk_table(file: &mut File, len: u64, header: &LasHeader) -> Result<()
         file.read_exact(&mut b8)?;
         table = i64::from_le_bytes(b8);
         if table <= start as i64 {
-            return Ok(());
+            return Ok(false);
         }
     }
     let table = table as u64;
     if table.checked_add(8).is_none_or(|e| e > len) {
-        return Ok(()); // no readable table: laz reads sequentially (or reports it missing)
+        return Ok(false);
     }
     let mut b = [0u8; 8];
     file.seek(SeekFrom::Start(table))?;
@@ -157,7 +164,69 @@ fn check_chunk_table(file: &mut File, len: u64, header: &LasHeader) -> Result<()
             format!("the LAZ chunk table claims {chunks} chunks, more than the file can hold ({limit})"),
         ));
     }
-    Ok(())
+    Ok(true)
+}
+
+/// The file as `laz` sees it. When the chunk table is missing (a cut file), `laz`'s own fallback
+/// fails before decoding anything, so we present an empty chunk table instead: the file grows by 8
+/// virtual bytes (table version 0, zero chunks) and the table pointer at the start of the point
+/// data points there. Fixed-size chunks decode sequentially without a table, so the points before
+/// the cut are decoded and counted.
+pub(crate) struct LazTail {
+    file: File,
+    len: u64,
+    start: u64,
+    patch: bool,
+    pos: u64,
+}
+
+impl Read for LazTail {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if !self.patch {
+            return self.file.read(buf);
+        }
+        let (p, start, len) = (self.pos, self.start, self.len);
+        if p >= len + 8 {
+            return Ok(0);
+        }
+        let n = if p >= len {
+            let k = ((len + 8 - p) as usize).min(buf.len());
+            buf[..k].fill(0);
+            k
+        } else if p >= start && p < start + 8 {
+            let virt = len.to_le_bytes();
+            let k = ((start + 8 - p) as usize).min(buf.len());
+            let from = (p - start) as usize;
+            buf[..k].copy_from_slice(&virt[from..from + k]);
+            k
+        } else {
+            let lim = if p < start { start - p } else { len - p };
+            let want = (lim as usize).min(buf.len());
+            self.file.seek(SeekFrom::Start(p))?;
+            self.file.read(&mut buf[..want])?
+        };
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+impl Seek for LazTail {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        if !self.patch {
+            return self.file.seek(to);
+        }
+        let end = (self.len + 8) as i64;
+        let p = match to {
+            SeekFrom::Start(p) => p as i64,
+            SeekFrom::End(d) => end + d,
+            SeekFrom::Current(d) => self.pos as i64 + d,
+        };
+        if p < 0 {
+            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before the start"));
+        }
+        self.pos = p as u64;
+        Ok(self.pos)
+    }
 }
 
 impl LasSource {
