@@ -4,6 +4,9 @@
 //! (with a one-line message on stderr), 3 for "finished but did not converge" where a command has
 //! such an outcome, 1 for anything else.
 
+pub mod eval_mot;
+pub mod track;
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +45,10 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each subcommand module adds its variant here and its arm in `dispatch`.
+    /// Track one camera's detections (BoT-SORT) into MOTChallenge results.
+    Track(track::TrackArgs),
+    /// Score MOTChallenge results against ground truth (CLEAR-MOT, IDF1, HOTA).
+    EvalMot(eval_mot::EvalMotArgs),
 }
 
 /// Entry point of the binary.
@@ -60,5 +67,7 @@ pub fn main() -> ExitCode {
 fn dispatch(command: Option<Command>) -> Result<(), CliError> {
     match command {
         None => Err(CliError::BadInput("no subcommand given (try --help)".into())),
+        Some(Command::Track(args)) => track::run(&args),
+        Some(Command::EvalMot(args)) => eval_mot::run(&args),
     }
 }

@@ -55,8 +55,10 @@ pub struct TrackerConfig {
     /// An unmatched high-score detection starts a track only with score ≥ this. Paper 0.7;
     /// default 0.6.
     pub new_track_thresh: f64,
-    /// Frames (at 30 fps) a lost track is kept for re-identification; scaled by `fps / 30`. 30.
+    /// Frames (at 30 fps) a lost track is kept for re-identification. 30.
     pub track_buffer: u32,
+    /// Scale `track_buffer` by `fps / 30` (BoT-SORT as published; ultralytics 8.4 does not). true.
+    pub scale_buffer_with_fps: bool,
     /// Cost limit of the first association (fused IoU distance). 0.8.
     pub match_thresh: f64,
     /// Cost limit of the second (low-score, IoU-only) association. 0.5.
@@ -119,6 +121,7 @@ impl TrackerConfig {
             track_low_thresh: 0.1,
             new_track_thresh: 0.7,
             track_buffer: 30,
+            scale_buffer_with_fps: true,
             match_thresh: 0.8,
             second_match_thresh: 0.5,
             unconfirmed_match_thresh: 0.7,
@@ -213,9 +216,14 @@ impl TrackerConfig {
         self.foot.validate()
     }
 
-    /// Frames a lost track survives at `fps` (BoT-SORT: `int(fps / 30 · track_buffer)`).
+    /// The lost buffer in frames at `fps`: BoT-SORT's `int(fps / 30 · track_buffer)`, or
+    /// `track_buffer` unscaled.
     pub fn max_time_lost(&self, fps: f64) -> u64 {
-        (fps / 30.0 * self.track_buffer as f64).floor().max(0.0) as u64
+        if self.scale_buffer_with_fps {
+            (fps / 30.0 * self.track_buffer as f64).floor().max(0.0) as u64
+        } else {
+            self.track_buffer as u64
+        }
     }
 }
 

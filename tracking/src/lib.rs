@@ -23,6 +23,7 @@ pub mod kalman;
 pub mod matching;
 pub mod mot_metrics;
 pub mod offline;
+pub mod sequence;
 pub mod track;
 pub mod tracker;
 

@@ -141,9 +141,12 @@ impl Tracker {
         let kf = cfg.kalman;
 
         // 1. Split detections by score: high for the first association, (low, high) for the second.
-        let high: Vec<&Detection> = detections.iter().filter(|d| d.score >= cfg.track_high_thresh).collect();
+        //    Zero-size boxes are dropped (as ultralytics does: they carry no position information).
+        let valid = |d: &&Detection| d.bbox.width() > 0.0 && d.bbox.height() > 0.0;
+        let high: Vec<&Detection> = detections.iter().filter(valid).filter(|d| d.score >= cfg.track_high_thresh).collect();
         let second: Vec<&Detection> = detections
             .iter()
+            .filter(valid)
             .filter(|d| d.score > cfg.track_low_thresh && d.score < cfg.track_high_thresh)
             .collect();
 
@@ -218,9 +221,11 @@ impl Tracker {
             born.push(t);
         }
 
-        // 7. Expire lost tracks past the buffer.
+        // 7. Expire lost tracks past the buffer. BoT-SORT/ByteTrack subtract this frame's removals from
+        //    the lost list only one frame later, so a track stays matchable for `max_time_lost + 1`
+        //    frames; we keep that behaviour to stay comparable.
         for t in &mut self.lost {
-            if matches!(t.state, Lifecycle::Lost { .. }) && frame - t.last_frame > self.max_time_lost {
+            if matches!(t.state, Lifecycle::Lost { .. }) && frame - t.last_frame > self.max_time_lost + 1 {
                 t.state = Lifecycle::Removed;
             }
         }

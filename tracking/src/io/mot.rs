@@ -130,6 +130,31 @@ pub fn group_detections(rows: &[MotRow]) -> Vec<FrameDetections> {
     out
 }
 
+/// The fields of a MOTChallenge `seqinfo.ini` the tracker needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeqInfo {
+    /// `frameRate`.
+    pub frame_rate: f64,
+    /// `seqLength` (number of frames).
+    pub seq_length: u64,
+}
+
+/// Parses `seqinfo.ini` (`key=value` lines; `frameRate` and `seqLength` required).
+pub fn parse_seqinfo(text: &str, name: &str) -> Result<SeqInfo> {
+    let get = |key: &str| -> Result<f64> {
+        let (line, v) = text
+            .lines()
+            .enumerate()
+            .find_map(|(k, l)| l.split_once('=').filter(|(a, _)| a.trim() == key).map(|(_, v)| (k + 1, v.trim())))
+            .ok_or_else(|| TrackingError::Input(format!("{name}: no {key}=")))?;
+        v.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x > 0.0)
+            .ok_or_else(|| TrackingError::parse(name, line, format!("{key}={v} is not a positive number")))
+    };
+    Ok(SeqInfo { frame_rate: get("frameRate")?, seq_length: get("seqLength")? as u64 })
+}
+
 /// Writes result rows as `frame,id,x,y,w,h,score,-1,-1,-1` (MOTChallenge result format).
 pub fn format_results(rows: &[MotRow]) -> String {
     let mut s = String::with_capacity(rows.len() * 48);
