@@ -1,7 +1,17 @@
 //! `sitetwin`: the construction-site digital twin server.
 //!
 //! This crate glues the libraries (`sitetwin-registration`, `sitetwin-tracking`) to the outside world:
-//! the command line ([`cli`]), and (as it lands) configuration, storage, the HTTP API and background
-//! jobs. The libraries know nothing of HTTP or databases; everything that does lives here.
+//! the command line ([`cli`]), configuration ([`config`]), storage over SQLite or PostgreSQL
+//! ([`storage`]), the HTTP API ([`api`]) and background work ([`jobs`]). The libraries know nothing of
+//! HTTP or databases; everything that does lives here.
 
+pub mod api;
+pub mod app;
 pub mod cli;
+pub mod config;
+pub mod files;
+pub mod ids;
+pub mod jobs;
+pub mod metrics;
+pub mod storage;
+pub mod timestamps;

@@ -4,12 +4,17 @@
 //! (with a one-line message on stderr), 3 for "finished but did not converge" where a command has
 //! such an outcome, 1 for anything else.
 
-pub mod eval_mot;
-pub mod track;
-
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+pub mod demo;
+pub mod serve;
+pub mod token;
+pub mod track;
+pub mod eval_mot;
+pub mod georef;
+pub mod register;
 
 /// Why a subcommand failed; each variant maps to one exit code.
 #[derive(Debug, thiserror::Error)]
@@ -45,10 +50,26 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each subcommand module adds its variant here and its arm in `dispatch`.
+    /// Run the HTTP server (the default when no subcommand is given).
+    Serve(serve::ServeArgs),
+    /// Manage API tokens.
+    Token(token::TokenArgs),
+    /// Serve a demo site on loopback, without authentication.
+    Demo(demo::DemoArgs),
     /// Track one camera's detections (BoT-SORT) into MOTChallenge results.
     Track(track::TrackArgs),
     /// Score MOTChallenge results against ground truth (CLEAR-MOT, IDF1, HOTA).
     EvalMot(eval_mot::EvalMotArgs),
+    /// Register a point cloud onto another (FPFH + RANSAC + ICP), printing the transform and quality.
+    Register(register::RegisterArgs),
+    /// Georeference an SfM cloud from its camera centres and their GPS positions.
+    Georef(georef::GeorefArgs),
+}
+
+#[derive(Debug, Parser)]
+struct ServeOnly {
+    #[command(flatten)]
+    args: serve::ServeArgs,
 }
 
 /// Entry point of the binary.
@@ -66,8 +87,14 @@ pub fn main() -> ExitCode {
 
 fn dispatch(command: Option<Command>) -> Result<(), CliError> {
     match command {
-        None => Err(CliError::BadInput("no subcommand given (try --help)".into())),
+        // Flags come only from the environment here (SITETWIN_BIND, …), as `serve` would read them.
+        None => serve::run(&ServeOnly::parse_from(["sitetwin"]).args),
+        Some(Command::Serve(args)) => serve::run(&args),
+        Some(Command::Token(args)) => token::run(&args),
+        Some(Command::Demo(args)) => demo::run(&args),
         Some(Command::Track(args)) => track::run(&args),
         Some(Command::EvalMot(args)) => eval_mot::run(&args),
+        Some(Command::Register(args)) => register::run(&args),
+        Some(Command::Georef(args)) => georef::run(&args),
     }
 }

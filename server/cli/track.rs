@@ -6,14 +6,16 @@
 //! convention. Frames missing from the input are fed to the tracker as empty frames (from frame 1
 //! for MOTChallenge, which is 1-based; from the first listed frame for JSONL), so the lost-track
 //! buffer counts real frames. Causal by default: each frame's rows use only frames up to it and list
-//! the tracks confirmed at that frame. `--offline` adds look-ahead gap interpolation.
+//! the tracks confirmed at that frame. `--offline` adds look-ahead post-processing: tracks shorter than
+//! 5 frames are dropped and gaps of up to 10 frames interpolated.
 
 use std::path::PathBuf;
 
 use sitetwin_tracking::io::mot::{self, MotKind};
 use sitetwin_tracking::io::{self as tio, FrameDetections, jsonl};
-use sitetwin_tracking::sequence::track_sequence;
-use sitetwin_tracking::{Preset, TrackerConfig, TrackingError, offline};
+use sitetwin_tracking::offline::OfflineConfig;
+use sitetwin_tracking::sequence::{track_sequence, track_sequence_offline};
+use sitetwin_tracking::{Preset, TrackerConfig, TrackingError};
 
 use super::CliError;
 
@@ -38,7 +40,7 @@ pub struct TrackArgs {
     /// Camera to track when the JSONL file holds several.
     #[arg(long)]
     pub camera: Option<String>,
-    /// Allow look-ahead post-processing (linear interpolation of short gaps inside tracks).
+    /// Allow look-ahead post-processing (drop tracks under 5 frames, interpolate gaps up to 10).
     #[arg(long)]
     pub offline: bool,
 }
@@ -80,12 +82,13 @@ pub fn run(args: &TrackArgs) -> Result<(), CliError> {
     let cfg = load_config(&args.preset, args.config.as_deref())?;
     let (frames, is_mot) = read_detections(&args.det, args.camera.as_deref())?;
     let first = if is_mot { 1 } else { frames.first().map(|f| f.frame).unwrap_or(0) };
-    let max_gap = cfg.max_time_lost(args.fps);
-    let run = track_sequence(&frames, first, cfg, args.fps).map_err(bad)?;
-    let (mut rows, seconds, updates) = (run.rows, run.update_seconds, run.updates);
-    if args.offline {
-        rows = offline::interpolate_gaps(&rows, max_gap);
+    let run = if args.offline {
+        track_sequence_offline(&frames, first, cfg, args.fps, &OfflineConfig::default())
+    } else {
+        track_sequence(&frames, first, cfg, args.fps)
     }
+    .map_err(bad)?;
+    let (rows, seconds, updates) = (run.rows, run.update_seconds, run.updates);
     std::fs::write(&args.out, mot::format_results(&rows)).map_err(|e| CliError::Failed(format!("cannot write {}: {e}", args.out.display())))?;
     let fps = if seconds > 0.0 { updates as f64 / seconds } else { f64::INFINITY };
     eprintln!("tracked {updates} frames in {:.1} ms of update() ({fps:.0} frames/s); wrote {} rows to {}", seconds * 1e3, rows.len(), args.out.display());

@@ -1,0 +1,94 @@
+//! The HTTP API: one module per resource, each owning its routes and request/response types, merged
+//! here into one router with the OpenAPI document generated from the same handler annotations (so a
+//! route cannot exist without being documented).
+
+pub mod auth;
+pub mod clouds;
+pub mod error;
+pub mod extract;
+mod health;
+mod middleware;
+pub mod sites;
+mod tokens;
+mod upload;
+
+use std::sync::Arc;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
+use utoipa::{Modify, OpenApi};
+use utoipa_axum::router::OpenApiRouter;
+
+use crate::config::ServerConfig;
+use crate::files::DataDir;
+use crate::jobs::Jobs;
+use crate::metrics::Metrics;
+use crate::storage::Db;
+
+/// Everything a handler may need, passed explicitly (cheap to clone).
+#[derive(Clone)]
+pub struct AppState {
+    /// The database.
+    pub db: Db,
+    /// The data directory's layout.
+    pub files: DataDir,
+    /// The validated configuration.
+    pub config: Arc<ServerConfig>,
+    /// Process metrics.
+    pub metrics: Arc<Metrics>,
+    /// Background work queue.
+    pub jobs: Jobs,
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "sitetwin", description = "Construction-site digital twin server. Errors are application/problem+json."),
+    components(schemas(error::Problem)),
+    modifiers(&BearerAuth),
+    security(("bearer" = []))
+)]
+struct ApiDoc;
+
+struct BearerAuth;
+
+impl Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme("bearer", SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)));
+    }
+}
+
+/// JSON bodies are small; only the upload route takes large bodies, and it streams them.
+const JSON_BODY_LIMIT: usize = 1 << 20;
+
+/// The routes and the OpenAPI document describing exactly them.
+pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .merge(health::router())
+        .merge(sites::router())
+        .merge(clouds::router())
+        .merge(tokens::router())
+        .split_for_parts()
+}
+
+/// The complete application: routes, the OpenAPI endpoint, fallbacks and middleware.
+pub fn app(state: AppState) -> Router {
+    let (router, openapi) = routes();
+    let openapi = Arc::new(openapi);
+    router
+        .route(
+            "/api/v1/openapi.json",
+            axum::routing::get(move || {
+                let doc = openapi.clone();
+                async move { axum::Json(doc.as_ref().clone()) }
+            }),
+        )
+        .fallback(|| async { error::ApiError::not_found("no such endpoint; see /api/v1/openapi.json") })
+        .method_not_allowed_fallback(|| async {
+            error::ApiError::new(axum::http::StatusCode::METHOD_NOT_ALLOWED, "method-not-allowed", "this endpoint does not take that method")
+        })
+        .layer(DefaultBodyLimit::max(JSON_BODY_LIMIT))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::observe))
+        .with_state(state)
+}

@@ -1,0 +1,110 @@
+//! Server configuration: what `sitetwin serve` (and `demo`) is told on the command line or through the
+//! environment, validated once at start-up so the rest of the server can trust it.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+/// Everything the server needs to start.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Address to listen on (default `127.0.0.1:8080`).
+    pub bind: SocketAddr,
+    /// Directory holding the SQLite database (when used) and every stored cloud file.
+    pub data_dir: PathBuf,
+    /// `sqlite://…` or `postgres://…`; `None` means the embedded SQLite file in `data_dir`.
+    pub database_url: Option<String>,
+    /// Largest accepted upload body, in bytes.
+    pub max_upload_bytes: u64,
+    /// Skip authentication entirely (only allowed on a loopback bind).
+    pub no_auth: bool,
+    /// How many background cloud jobs (LAZ copies, …) run at once.
+    pub background_workers: usize,
+}
+
+/// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
+pub const DEFAULT_MAX_UPLOAD_BYTES: u64 = 20 << 30;
+
+impl ServerConfig {
+    /// A configuration with the documented defaults and the given data directory.
+    pub fn new(data_dir: impl Into<PathBuf>) -> Self {
+        ServerConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            data_dir: data_dir.into(),
+            database_url: None,
+            max_upload_bytes: DEFAULT_MAX_UPLOAD_BYTES,
+            no_auth: false,
+            background_workers: 1,
+        }
+    }
+
+    /// Refuses combinations that would be unsafe or meaningless.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.no_auth && !self.bind.ip().is_loopback() {
+            return Err(format!(
+                "--no-auth is only allowed on a loopback address, not {}: bind 127.0.0.1 or create tokens \
+                 with `sitetwin token create --role admin`",
+                self.bind
+            ));
+        }
+        if self.max_upload_bytes == 0 {
+            return Err("--max-upload-bytes must be greater than zero".into());
+        }
+        if self.background_workers == 0 {
+            return Err("at least one background worker is needed".into());
+        }
+        Ok(())
+    }
+
+    /// The database URL actually used: the explicit one, or the SQLite file in the data directory.
+    pub fn effective_database_url(&self) -> String {
+        match &self.database_url {
+            Some(url) => url.clone(),
+            None => format!("sqlite://{}?mode=rwc", self.data_dir.join("sitetwin.db").display()),
+        }
+    }
+}
+
+/// Parses a byte size such as `20GiB`, `500M`, `1048576`: binary multiples for K/M/G/T with or
+/// without `i`/`B` (a limit is about memory and disk, where powers of two are what people mean).
+pub fn parse_byte_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
+    let (digits, unit) = t.split_at(split);
+    let n: u64 = digits.parse().map_err(|_| format!("`{text}` is not a byte size (e.g. 20GiB, 512M, 1048576)"))?;
+    let shift = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 0,
+        "k" | "kb" | "kib" => 10,
+        "m" | "mb" | "mib" => 20,
+        "g" | "gb" | "gib" => 30,
+        "t" | "tb" | "tib" => 40,
+        other => return Err(format!("unknown size unit `{other}` in `{text}` (use K, M, G or T)")),
+    };
+    n.checked_mul(1u64 << shift).ok_or_else(|| format!("`{text}` is too large"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn byte_sizes_parse_with_binary_units() {
+        assert_eq!(parse_byte_size("1048576"), Ok(1 << 20));
+        assert_eq!(parse_byte_size("20GiB"), Ok(20 << 30));
+        assert_eq!(parse_byte_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_byte_size("3kb"), Ok(3 << 10));
+        assert!(parse_byte_size("lots").is_err());
+        assert!(parse_byte_size("5 parsecs").is_err());
+        assert!(parse_byte_size("99999999999T").is_err());
+    }
+
+    #[test]
+    fn no_auth_only_on_loopback() {
+        let mut c = ServerConfig::new("/tmp/x");
+        c.no_auth = true;
+        assert!(c.validate().is_ok());
+        c.bind = "0.0.0.0:8080".parse().unwrap();
+        assert!(c.validate().unwrap_err().contains("loopback"));
+        c.bind = "[::1]:8080".parse().unwrap();
+        assert!(c.validate().is_ok());
+    }
+}

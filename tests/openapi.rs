@@ -1,0 +1,59 @@
+//! The OpenAPI document is generated from the handlers; check that it lists every route the router
+//! serves and that every documented operation is really routed.
+
+mod common;
+
+use common::{Backend, TestApp, request};
+
+/// Every (method, path) the server is meant to serve. Adding a route means adding it here, which
+/// makes this test catch a route that was wired without documentation (or the reverse).
+const EXPECTED: &[(&str, &str)] = &[
+    ("get", "/healthz"),
+    ("get", "/metrics"),
+    ("get", "/api/v1/sites"),
+    ("post", "/api/v1/sites"),
+    ("get", "/api/v1/sites/{id}"),
+    ("patch", "/api/v1/sites/{id}"),
+    ("delete", "/api/v1/sites/{id}"),
+    ("get", "/api/v1/sites/{id}/clouds"),
+    ("post", "/api/v1/sites/{id}/clouds"),
+    ("get", "/api/v1/sites/{id}/clouds/{cid}"),
+    ("delete", "/api/v1/sites/{id}/clouds/{cid}"),
+    ("get", "/api/v1/sites/{id}/clouds/{cid}/data"),
+    ("get", "/api/v1/tokens"),
+    ("post", "/api/v1/tokens"),
+    ("delete", "/api/v1/tokens/{tid}"),
+];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn document_matches_router() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let (s, doc) = app.json(request("GET", "/api/v1/openapi.json")).await;
+    assert_eq!(s, 200);
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
+    let mut documented = vec![];
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for method in item.as_object().unwrap().keys() {
+            if ["get", "post", "put", "patch", "delete"].contains(&method.as_str()) {
+                documented.push((method.clone(), path.clone()));
+            }
+        }
+    }
+    documented.sort();
+    let mut expected: Vec<(String, String)> = EXPECTED.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+    expected.sort();
+    assert_eq!(documented, expected);
+
+    // Each documented operation reaches a handler: never the router's 404 or 405 fallback.
+    for (method, path) in &documented {
+        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x");
+        let req = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(axum::body::Body::empty()).unwrap();
+        let (s, _, body) = app.send(req).await;
+        let text = String::from_utf8_lossy(&body);
+        assert!(s != 405 && !text.contains("no such endpoint"), "{method} {uri} is documented but not routed ({s}: {text})");
+    }
+    // Every operation that answers errors documents the problem schema.
+    assert!(doc["components"]["schemas"]["Problem"].is_object());
+    assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
+    app.finish().await;
+}
