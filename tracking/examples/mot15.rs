@@ -3,18 +3,19 @@
 //! plus single-threaded `update()` throughput in frames/s.
 //!
 //! ```text
-//! cargo run --release -p sitetwin-tracking --example mot15 -- [PRESET|FILE.toml ...] [--offline] [--reps N]
+//! cargo run --release -p sitetwin-tracking --example mot15 -- [PRESET|FILE.toml ...] [--offline [--gap N] [--min-frames N]] [--reps N]
 //! ```
 //! PRESET is paper, ultralytics or default (default: paper default); a `.toml` argument is a config
-//! file applied over the `default` preset. Data: `$SITETWIN_SHARED_DATA/mot15` or
+//! file applied over the `paper` preset. Data: `$SITETWIN_SHARED_DATA/mot15` or
 //! `<workspace>/../shared/data/mot15`.
 
 use std::path::PathBuf;
 
 use sitetwin_tracking::io::mot::{self, MotKind, MotRow};
 use sitetwin_tracking::mot_metrics::{EvalConfig, MotSummary, evaluate};
-use sitetwin_tracking::sequence::track_sequence;
-use sitetwin_tracking::{Preset, TrackerConfig, offline};
+use sitetwin_tracking::sequence::{track_sequence, track_sequence_offline};
+use sitetwin_tracking::offline::OfflineConfig;
+use sitetwin_tracking::{Preset, TrackerConfig};
 
 fn data_dir() -> PathBuf {
     if let Ok(d) = std::env::var("SITETWIN_SHARED_DATA") {
@@ -53,6 +54,17 @@ fn load() -> Result<Vec<Seq>, Box<dyn std::error::Error>> {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let offline_too = args.iter().any(|a| a == "--offline");
+    let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).and_then(|s| s.parse::<u64>().ok());
+    let mut off_cfg = OfflineConfig::default();
+    if let Some(g) = flag("--gap") {
+        off_cfg.max_gap = g;
+    }
+    if let Some(m) = flag("--min-frames") {
+        off_cfg.min_track_frames = m as usize;
+    }
+    if flag("--no-lookahead-birth").is_some() || args.iter().any(|a| a == "--no-lookahead-birth") {
+        off_cfg.lookahead_birth = false;
+    }
     let reps: usize = args.iter().position(|a| a == "--reps").and_then(|i| args.get(i + 1)).and_then(|s| s.parse().ok()).unwrap_or(3);
     let mut configs: Vec<(String, TrackerConfig)> = Vec::new();
     let mut skip = false;
@@ -62,10 +74,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         match a.as_str() {
-            "--offline" => {}
-            "--reps" => skip = true,
+            "--offline" | "--no-lookahead-birth" => {}
+            "--reps" | "--gap" | "--min-frames" => skip = true,
             f if f.ends_with(".toml") => {
-                let cfg = TrackerConfig::from_toml_over(&std::fs::read_to_string(f)?, &TrackerConfig::tuned())?;
+                let cfg = TrackerConfig::from_toml_over(&std::fs::read_to_string(f)?, &TrackerConfig::paper())?;
                 configs.push((f.to_string(), cfg));
             }
             p => configs.push((p.to_string(), TrackerConfig::preset(p.parse::<Preset>()?))),
@@ -89,7 +101,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let mut best = f64::INFINITY;
                 let mut run = None;
                 for _ in 0..reps.max(1) {
-                    let r = track_sequence(&s.frames, 1, cfg.clone(), s.fps)?;
+                    let r = if off { track_sequence_offline(&s.frames, 1, cfg.clone(), s.fps, &off_cfg)? } else { track_sequence(&s.frames, 1, cfg.clone(), s.fps)? };
                     best = best.min(r.update_seconds);
                     updates = updates.max(0);
                     run = Some(r);
@@ -97,7 +109,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let run = run.ok_or("no run")?;
                 updates += run.updates;
                 secs += best;
-                let rows = if off { offline::interpolate_gaps(&run.rows, cfg.max_time_lost(s.fps)) } else { run.rows };
+                let rows = run.rows;
                 let m = evaluate(&s.gt, &rows, &EvalConfig::default());
                 print_row(&s.name, &m);
                 parts.push(m);

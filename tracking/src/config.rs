@@ -48,12 +48,12 @@ impl std::str::FromStr for Preset {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrackerConfig {
-    /// Detections with score ≥ this go to the first association. Paper 0.6; default 0.5.
+    /// Detections with score ≥ this go to the first association. Paper 0.6; default 0.7.
     pub track_high_thresh: f64,
     /// Detections with score in (low, high) go to the second association; below are dropped. 0.1.
     pub track_low_thresh: f64,
     /// An unmatched high-score detection starts a track only with score ≥ this. Paper 0.7;
-    /// default 0.6.
+    /// default 0.95.
     pub new_track_thresh: f64,
     /// Frames (at 30 fps) a lost track is kept for re-identification. 30.
     pub track_buffer: u32,
@@ -83,17 +83,31 @@ pub struct TrackerConfig {
     /// Kalman noise weights (BoT-SORT: 1/20, 1/160).
     pub kalman: KalmanXywh,
     /// Scale the measurement noise by `(1 − score)` (NSA Kalman of GIAOTracker), so confident
-    /// boxes pull harder. Paper false; default true.
+    /// boxes pull harder. false (it lowered MOTA and IDF1 on MOT15).
     pub score_aware_noise: bool,
     /// Per frame spent lost, grow the lost track's box by this fraction on each side before IoU
     /// matching (a buffered IoU for re-finding after occlusion), capped by `lost_expand_max`.
-    /// Paper 0; default 0.05.
+    /// 0 (off: no gain on MOT15).
     pub lost_expand_per_frame: f64,
-    /// Cap of the accumulated expansion. Paper 0; default 0.3.
+    /// Cap of the accumulated expansion. 0.3.
     pub lost_expand_max: f64,
     /// Each lost frame the position velocity is multiplied by this (1 keeps constant velocity as
     /// BoT-SORT). Paper 1; default 0.9.
     pub lost_velocity_decay: f64,
+    /// Matches a track needs (birth included) before it is confirmed and reported. BoT-SORT: 2.
+    pub min_hits: u32,
+    /// Also Kalman-predict tentative tracks (BoT-SORT does not, so their covariance skips one
+    /// step of process noise). Paper false; default true.
+    pub predict_tentative: bool,
+    /// Report the matched detection's box rather than the filtered state's. Paper false.
+    pub output_detection_box: bool,
+    /// Re-find stage: a lost track may take a detection left over by all IoU stages when the
+    /// squared Mahalanobis distance of the detection's foot point from the track's predicted foot
+    /// point (whose covariance grows while lost) is below this χ² gate (e.g. 9.21, χ²₂ 99 %), and
+    /// their heights agree within `refind_height_ratio`. 0 (off: it added ID switches on MOT15).
+    pub refind_gate: f64,
+    /// Maximum height ratio (≥ 1) between a re-found track's box and the detection. Default 1.3.
+    pub refind_height_ratio: f64,
     /// Foot point smoothing (used by the 3D stage, not for association unless `foot_gate` > 0).
     pub foot: FootConfig,
 }
@@ -134,8 +148,13 @@ impl TrackerConfig {
             kalman: KalmanXywh::default(),
             score_aware_noise: false,
             lost_expand_per_frame: 0.0,
-            lost_expand_max: 0.0,
+            lost_expand_max: 0.3,
             lost_velocity_decay: 1.0,
+            refind_gate: 0.0,
+            refind_height_ratio: 1.3,
+            min_hits: 2,
+            predict_tentative: false,
+            output_detection_box: false,
             foot: FootConfig::default(),
         }
     }
@@ -151,16 +170,21 @@ impl TrackerConfig {
         }
     }
 
-    /// Our tuned defaults: BoT-SORT plus score-aware noise and a lost-track motion model that stops
-    /// extrapolating and widens the search as the gap grows.
+    /// Our tuned defaults, fixed for every sequence: BoT-SORT with stricter score thresholds, lost
+    /// tracks that coast to a stop, and predicted tentative tracks.
+    ///
+    /// Why the thresholds: on the MOT15 public detections only boxes scoring ≥ 0.95 are more often
+    /// right than wrong when they stand alone (precision 0.86 vs 0.22–0.44 below), so a track may
+    /// only be born from such a box (`new_track_thresh` 0.95), while weaker boxes still extend
+    /// existing tracks, first with score ≥ 0.7 and IoU·score fusion, then IoU-only down to 0.1. A lost
+    /// track's velocity decays (×0.9 per frame) instead of carrying it away at constant speed, which
+    /// re-finds people who stopped behind an occluder.
     pub fn tuned() -> Self {
         TrackerConfig {
-            track_high_thresh: 0.5,
-            new_track_thresh: 0.6,
-            score_aware_noise: true,
-            lost_expand_per_frame: 0.05,
-            lost_expand_max: 0.3,
+            track_high_thresh: 0.7,
+            new_track_thresh: 0.95,
             lost_velocity_decay: 0.9,
+            predict_tentative: true,
             ..Self::paper()
         }
     }
@@ -200,6 +224,12 @@ impl TrackerConfig {
         unit("feature_ema", self.feature_ema)?;
         unit("duplicate_iou_distance", self.duplicate_iou_distance)?;
         unit("lost_velocity_decay", self.lost_velocity_decay)?;
+        if !(self.refind_height_ratio >= 1.0 && self.refind_height_ratio.is_finite()) {
+            return Err(TrackingError::Config("refind_height_ratio must be finite and ≥ 1".into()));
+        }
+        if self.min_hits < 1 {
+            return Err(TrackingError::Config("min_hits must be ≥ 1".into()));
+        }
         if self.track_low_thresh > self.track_high_thresh {
             return Err(TrackingError::Config("track_low_thresh exceeds track_high_thresh".into()));
         }
@@ -208,6 +238,7 @@ impl TrackerConfig {
             ("kalman.std_weight_velocity", self.kalman.std_weight_velocity),
             ("lost_expand_per_frame", self.lost_expand_per_frame),
             ("lost_expand_max", self.lost_expand_max),
+            ("refind_gate", self.refind_gate),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrackingError::Config(format!("{name} = {v} must be finite and ≥ 0")));

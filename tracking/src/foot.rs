@@ -129,6 +129,16 @@ impl FootState {
         self.source = source;
     }
 
+    /// Squared Mahalanobis distance of a detection's foot measurement from the predicted foot point,
+    /// under the sum of both covariances. `None` if that sum is singular.
+    pub fn mahalanobis2(&self, cfg: &FootConfig, det: &Detection) -> Option<f64> {
+        let (z, r, _) = cfg.measure(det);
+        let s = self.p.fixed_view::<2, 2>(0, 0) + r;
+        let inv = s.try_inverse()?;
+        let d = Vector2::new(z[0] - self.x[0], z[1] - self.x[1]);
+        Some((d.transpose() * inv * d)[(0, 0)])
+    }
+
     /// Applies a 2×3 affine `[R | t]` (camera motion compensation) to the point and its velocity.
     pub fn warp(&mut self, m: &[[f64; 3]; 2]) {
         let r = Matrix2::new(m[0][0], m[0][1], m[1][0], m[1][1]);

@@ -1,9 +1,41 @@
-//! Offline (look-ahead) post-processing for `sitetwin track --offline`: fills short gaps inside each
-//! track by linear interpolation of its reported boxes. Never used in the causal default, since a
-//! gap can only be filled once the track is seen again.
+//! Offline (look-ahead) post-processing for `sitetwin track --offline`: drops tracks too short to be
+//! trusted and fills short gaps inside each track by linear interpolation of its reported boxes.
+//! Never used in the causal default: both need to see a track's future.
+
+use std::collections::HashMap;
 
 use crate::detection::BBox;
 use crate::io::mot::MotRow;
+
+/// Offline post-processing parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OfflineConfig {
+    /// Longest gap (missing frames) inside a track that is interpolated. Default 10.
+    pub max_gap: u64,
+    /// Tracks with fewer reported frames than this are dropped. Default 5.
+    pub min_track_frames: usize,
+    /// Look-ahead birth: tracks may be born from any first-association detection, and a track is
+    /// kept (from its birth frame on) only if some detection it matched over its whole life reached
+    /// the causal `new_track_thresh`. Default false (on MOT15 it traded misses for as many false
+    /// positives).
+    pub lookahead_birth: bool,
+}
+
+impl Default for OfflineConfig {
+    fn default() -> Self {
+        OfflineConfig { max_gap: 10, min_track_frames: 5, lookahead_birth: false }
+    }
+}
+
+/// Drops short tracks, then interpolates gaps (see [`OfflineConfig`]).
+pub fn postprocess(rows: &[MotRow], cfg: &OfflineConfig) -> Vec<MotRow> {
+    let mut len: HashMap<i64, usize> = HashMap::new();
+    for r in rows {
+        *len.entry(r.id).or_insert(0) += 1;
+    }
+    let kept: Vec<MotRow> = rows.iter().filter(|r| len.get(&r.id).copied().unwrap_or(0) >= cfg.min_track_frames).copied().collect();
+    interpolate_gaps(&kept, cfg.max_gap)
+}
 
 /// Adds linearly interpolated rows for gaps of at most `max_gap` missing frames inside every track.
 /// Input and output are sorted by frame (ties by id).

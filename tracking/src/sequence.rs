@@ -8,6 +8,8 @@ use crate::config::TrackerConfig;
 use crate::error::Result;
 use crate::io::FrameDetections;
 use crate::io::mot::MotRow;
+use crate::offline::{OfflineConfig, postprocess};
+use crate::track::Lifecycle;
 use crate::tracker::Tracker;
 
 /// Result rows of a causal run and how long `update()` took.
@@ -23,7 +25,36 @@ pub struct SequenceRun {
 
 /// Tracks `frames` (sorted by frame) from frame `first_frame` to the last listed one.
 pub fn track_sequence(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64) -> Result<SequenceRun> {
+    run(frames, first_frame, cfg, fps, false)
+}
+
+/// The offline variant (look-ahead allowed): with [`OfflineConfig::lookahead_birth`], tracks are
+/// born from any first-association detection, their tentative frames are reported too, and a
+/// track survives only if it ever matched a detection scoring ≥ the config's `new_track_thresh`;
+/// then [`postprocess`] drops short tracks and interpolates gaps.
+pub fn track_sequence_offline(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64, off: &OfflineConfig) -> Result<SequenceRun> {
+    let mut r = if off.lookahead_birth {
+        let strict = cfg.new_track_thresh;
+        let loose = TrackerConfig { new_track_thresh: cfg.track_high_thresh.min(strict), ..cfg };
+        let mut r = run(frames, first_frame, loose, fps, true)?;
+        let mut best: std::collections::HashMap<i64, f64> = std::collections::HashMap::new();
+        for row in &r.rows {
+            let b = best.entry(row.id).or_insert(f64::NEG_INFINITY);
+            *b = b.max(row.conf);
+        }
+        r.rows.retain(|row| best.get(&row.id).is_some_and(|b| *b >= strict));
+        r
+    } else {
+        run(frames, first_frame, cfg, fps, false)?
+    };
+    r.rows = postprocess(&r.rows, off);
+    Ok(r)
+}
+
+/// The shared loop; `with_tentative` also reports tentative tracks that later get confirmed.
+fn run(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64, with_tentative: bool) -> Result<SequenceRun> {
     let mut tracker = Tracker::new(cfg, fps)?;
+    let mut pending: Vec<MotRow> = Vec::new();
     let mut run = SequenceRun::default();
     let Some(last) = frames.last().map(|f| f.frame) else { return Ok(run) };
     let mut next = frames.iter().peekable();
@@ -41,7 +72,21 @@ pub fn track_sequence(frames: &[FrameDetections], first_frame: u64, cfg: Tracker
         tracker.update(dets, None)?;
         run.update_seconds += t0.elapsed().as_secs_f64();
         run.updates += 1;
-        run.rows.extend(tracker.confirmed().map(|t| MotRow { frame, id: t.id() as i64, bbox: t.bbox(), conf: t.score(), class: None }));
+        run.rows.extend(tracker.confirmed().map(|t| MotRow { frame, id: t.id() as i64, bbox: tracker.report_box(t), conf: t.score(), class: None }));
+        if with_tentative {
+            pending.extend(tracker.tracks().filter(|t| t.state() == Lifecycle::Tentative && t.last_frame() == frame).map(|t| MotRow {
+                frame,
+                id: t.id() as i64,
+                bbox: t.detection_bbox(),
+                conf: t.score(),
+                class: None,
+            }));
+        }
+    }
+    if with_tentative {
+        let confirmed: std::collections::HashSet<i64> = run.rows.iter().map(|r| r.id).collect();
+        run.rows.extend(pending.into_iter().filter(|r| confirmed.contains(&r.id)));
+        run.rows.sort_by_key(|r| (r.frame, r.id));
     }
     Ok(run)
 }

@@ -46,6 +46,7 @@ pub struct Track {
     pub(crate) hits: u32,
     pub(crate) feature: Option<Vec<f32>>,
     pub(crate) foot: FootState,
+    pub(crate) last_det: BBox,
 }
 
 /// Measurement `[cx, cy, w, h]` of a detection.
@@ -75,6 +76,7 @@ impl Track {
             hits: 0,
             feature: det.embedding.as_deref().and_then(normalised),
             foot: FootState::new(foot, det),
+            last_det: det.bbox,
         }
     }
 
@@ -95,12 +97,23 @@ impl Track {
     pub(crate) fn update(&mut self, det: &Detection, frame: u64, kf: &KalmanXywh, cfg: &crate::TrackerConfig) {
         let noise = if cfg.score_aware_noise { (1.0 - det.score).clamp(0.0, 1.0) } else { 1.0 };
         (self.mean, self.cov) = kf.update(&self.mean, &self.cov, &measurement(det), noise);
-        if matches!(self.state, Lifecycle::Lost { .. }) {
-            self.hits = 0;
-        } else {
-            self.hits += 1;
+        match self.state {
+            Lifecycle::Lost { .. } => {
+                self.hits = 0;
+                self.state = Lifecycle::Confirmed;
+            }
+            Lifecycle::Tentative => {
+                self.hits += 1;
+                if self.hits + 1 >= cfg.min_hits {
+                    self.state = Lifecycle::Confirmed;
+                }
+            }
+            _ => {
+                self.hits += 1;
+                self.state = Lifecycle::Confirmed;
+            }
         }
-        self.state = Lifecycle::Confirmed;
+        self.last_det = det.bbox;
         self.score = det.score;
         self.last_frame = frame;
         if det.class.is_some() {
@@ -131,6 +144,11 @@ impl Track {
     /// The box of the current state (after the latest update, or the prediction while lost).
     pub fn bbox(&self) -> BBox {
         BBox::from_xywh(self.mean[0], self.mean[1], self.mean[2], self.mean[3])
+    }
+
+    /// The box of the latest matched detection.
+    pub fn detection_bbox(&self) -> BBox {
+        self.last_det
     }
 
     /// The full Kalman state `[cx, cy, w, h, vcx, vcy, vw, vh]` and covariance.

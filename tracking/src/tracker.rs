@@ -64,6 +64,12 @@ impl Tracker {
         self.active.iter().filter(|t| t.state == Lifecycle::Confirmed)
     }
 
+    /// The box to report for a confirmed track: its filtered state, or its latest detection when
+    /// `output_detection_box` is set.
+    pub fn report_box(&self, t: &Track) -> BBox {
+        if self.config.output_detection_box { t.detection_bbox() } else { t.bbox() }
+    }
+
     /// Every track the tracker holds (tentative, confirmed, lost), plus those removed by the latest
     /// update (state [`Lifecycle::Removed`]).
     pub fn tracks(&self) -> impl Iterator<Item = &Track> {
@@ -161,6 +167,11 @@ impl Tracker {
         for &s in &pool {
             self.track_mut(s).predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
         }
+        if cfg.predict_tentative {
+            for &s in &unconfirmed {
+                self.track_mut(s).predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
+            }
+        }
         if let Some(m) = motion {
             for &s in pool.iter().chain(&unconfirmed) {
                 let t = self.track_mut(s);
@@ -205,11 +216,17 @@ impl Tracker {
             self.track_mut(unconfirmed[i]).state = Lifecycle::Removed;
         }
 
-        // 6. New tentative tracks from confident unmatched detections (confirmed at once on the
+        // 6. Re-find (ours, off in the paper preset): lost tracks × detections still unmatched, gated
+        //    by the foot point's Mahalanobis distance, before those detections may start new tracks.
+        let mut unmatched: Vec<&Detection> = third.unmatched_cols.iter().map(|&j| left[j]).collect();
+        if cfg.refind_gate > 0.0 && !unmatched.is_empty() {
+            unmatched = self.refind(unmatched, frame, &mut refound);
+        }
+
+        // 7. New tentative tracks from confident unmatched detections (confirmed at once on the
         //    first frame, as BoT-SORT does).
         let mut born = Vec::new();
-        for &j in &third.unmatched_cols {
-            let d = left[j];
+        for d in unmatched {
             if d.score < cfg.new_track_thresh {
                 continue;
             }
@@ -221,7 +238,7 @@ impl Tracker {
             born.push(t);
         }
 
-        // 7. Expire lost tracks past the buffer. BoT-SORT/ByteTrack subtract this frame's removals from
+        // 8. Expire lost tracks past the buffer. BoT-SORT/ByteTrack subtract this frame's removals from
         //    the lost list only one frame later, so a track stays matchable for `max_time_lost + 1`
         //    frames; we keep that behaviour to stay comparable.
         for t in &mut self.lost {
@@ -230,7 +247,7 @@ impl Tracker {
             }
         }
 
-        // 8. Rebuild the lists in ultralytics' order: surviving active, newborn, re-found; lost =
+        // 9. Rebuild the lists in ultralytics' order: surviving active, newborn, re-found; lost =
         //    old lost still lost, then newly lost.
         let old_active = std::mem::take(&mut self.active);
         let old_lost = std::mem::take(&mut self.lost);
@@ -257,9 +274,46 @@ impl Tracker {
         self.active.extend(refound_tracks);
         self.lost.extend(newly_lost);
 
-        // 9. Duplicates: an active and a lost track on the same object; keep the longer-lived one.
+        // 10. Duplicates: an active and a lost track on the same object; keep the longer-lived one.
         self.remove_duplicates();
         Ok(())
+    }
+
+    /// The re-find stage: assigns lost tracks to leftover detections by foot-point Mahalanobis
+    /// distance (cost `d² / gate`, limit 1) and returns the detections nobody took.
+    fn refind<'d>(&mut self, dets: Vec<&'d Detection>, frame: u64, refound: &mut Vec<usize>) -> Vec<&'d Detection> {
+        let cfg = self.config.clone();
+        let slots: Vec<Slot> = (0..self.active.len())
+            .filter(|&i| matches!(self.active[i].state, Lifecycle::Lost { .. }))
+            .map(Slot::Active)
+            .chain((0..self.lost.len()).filter(|&k| matches!(self.lost[k].state, Lifecycle::Lost { .. })).map(Slot::Lost))
+            .collect();
+        if slots.is_empty() {
+            return dets;
+        }
+        let mut cost = CostMatrix::filled(slots.len(), dets.len(), f64::NAN);
+        for (i, &s) in slots.iter().enumerate() {
+            let t = self.track(s);
+            let th = t.mean[3].max(1e-6);
+            for (j, d) in dets.iter().enumerate() {
+                let ratio = (d.bbox.height() / th).max(th / d.bbox.height().max(1e-6));
+                if ratio > cfg.refind_height_ratio {
+                    continue;
+                }
+                if let Some(m2) = t.foot.mahalanobis2(&cfg.foot, d) {
+                    cost.set(i, j, m2 / cfg.refind_gate);
+                }
+            }
+        }
+        let a = solve(&cost, 1.0);
+        for &(i, j) in &a.matches {
+            if let Slot::Lost(k) = slots[i] {
+                refound.push(k);
+            }
+            let kf = cfg.kalman;
+            self.track_mut(slots[i]).update(dets[j], frame, &kf, &cfg);
+        }
+        a.unmatched_cols.iter().map(|&j| dets[j]).collect()
     }
 
     /// BoT-SORT's `remove_duplicate_stracks` on (active, lost).
