@@ -12,8 +12,10 @@ use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 use super::las_header::{LasHeader, read_header};
+use super::laz_guard::{LazTail, check_chunk_table, check_layered_chunks};
 use super::las_records::{Layout, decode, raw_min_max};
 use super::source::{Counted, PointSource, SourceInfo, check_finite, prepare};
 use super::{Attributes, Format, IoError};
@@ -24,10 +26,18 @@ const SLAB_BYTES: usize = 8 << 20;
 
 type LazDecoder = laz::LasZipDecompressor<'static, BufReader<Counted<LazTail>>>;
 
+
 enum Body {
     Plain { file: File },
-    Laz { decoder: Box<LazDecoder>, pos: Arc<AtomicU64> },
+    /// Decoded raw records arrive from a decoder thread; `slab`/`at` hold the current slab.
+    Laz { rx: Receiver<Result<Vec<u8>, IoError>>, slab: Vec<u8>, at: usize, pos: Arc<AtomicU64> },
 }
+
+/// Stack of the LAZ decoder thread. `laz`'s GPS-time decoder for point formats 6–10 recurses once
+/// per "skip" code it decodes, so corrupt data can recurse very deep; a stack overflow aborts the
+/// process and cannot be caught. A large stack (virtual memory, committed only as touched) makes
+/// the recursion end by running out of input first on everything the fuzzer has produced.
+const LAZ_STACK: usize = 2 << 30;
 
 struct LasSource {
     info: SourceInfo,
@@ -101,6 +111,7 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader) -> Result<Body, IoErro
         ));
     }
     let table_ok = check_chunk_table(&mut file, len, header)?;
+    check_layered_chunks(&mut file, len, header, raw_vlr, &vlr)?;
     if !table_ok && vlr.uses_variable_size_chunks() {
         return Err(IoError::truncated(fmt, "the LAZ chunk table is missing, and this file's variable-size chunks need it"));
     }
@@ -111,13 +122,59 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader) -> Result<Body, IoErro
     pos.store(start, Ordering::Relaxed);
     let reader = BufReader::with_capacity(1 << 16, counted);
     let made = catch_unwind(AssertUnwindSafe(|| laz::LasZipDecompressor::new(reader, vlr)));
-    match made {
-        Ok(Ok(d)) => Ok(Body::Laz { decoder: Box::new(d), pos }),
-        Ok(Err(e)) => Err(laz_error(e, "the LAZ chunk table")),
+    let decoder = match made {
+        Ok(Ok(d)) => d,
+        Ok(Err(e)) => return Err(laz_error(e, "the LAZ chunk table")),
         Err(_) => {
             note_decoder_panic();
-            Err(IoError::corrupt(fmt, "the LAZ decoder failed on the chunk table"))
+            return Err(IoError::corrupt(fmt, "the LAZ decoder failed on the chunk table"));
         }
+    };
+    let (tx, rx) = sync_channel(2);
+    let (declared, rl) = (header.declared, usize::from(header.record_len));
+    std::thread::Builder::new()
+        .name("laz-decoder".into())
+        .stack_size(LAZ_STACK)
+        .spawn(move || decode_all(decoder, declared, rl, &tx))?;
+    Ok(Body::Laz { rx, slab: Vec::new(), at: 0, pos })
+}
+
+/// The decoder thread: decodes every declared record in slabs, sending each; on failure sends the
+/// error and stops. Stops early when the receiver is dropped.
+fn decode_all(mut decoder: LazDecoder, declared: u64, rl: usize, tx: &SyncSender<Result<Vec<u8>, IoError>>) {
+    let per_slab = (SLAB_BYTES / rl).max(1) as u64;
+    let mut done = 0u64;
+    while done < declared {
+        let n = (declared - done).min(per_slab) as usize;
+        let mut buf = vec![0u8; n * rl];
+        let mut k = 0usize;
+        let res = catch_unwind(AssertUnwindSafe(|| {
+            for rec in buf.chunks_exact_mut(rl) {
+                decoder.decompress_one(rec)?;
+                k += 1;
+            }
+            Ok::<(), std::io::Error>(())
+        }));
+        let err = match res {
+            Ok(Ok(())) => None,
+            Ok(Err(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => Some(IoError::CountMismatch { declared, found: done + k as u64 }),
+            Ok(Err(e)) => Some(IoError::corrupt(
+                Format::Laz,
+                format!("the compressed data of point {} cannot be decoded: {e}", done + k as u64),
+            )),
+            Err(_) => {
+                note_decoder_panic();
+                Some(IoError::corrupt(Format::Laz, format!("the LAZ decoder failed on the compressed data near point {}", done + k as u64)))
+            }
+        };
+        if let Some(e) = err {
+            let _ = tx.send(Err(e));
+            return;
+        }
+        if tx.send(Ok(buf)).is_err() {
+            return;
+        }
+        done += n as u64;
     }
 }
 
@@ -125,107 +182,6 @@ fn laz_error(e: laz::LasZipError, what: &str) -> IoError {
     match e {
         laz::LasZipError::IoError(io) => IoError::from_read(Format::Laz, what, io),
         other => IoError::corrupt(Format::Laz, format!("{what}: {other}")),
-    }
-}
-
-/// The chunk table's entry count becomes an allocation inside `laz`; refuse counts the file cannot
-/// hold (every chunk takes at least one byte and one point) before `laz` sees them. Returns whether
-/// a table is present (false for a file cut before its table, i.e. a truncated upload).
-fn check_chunk_table(file: &mut File, len: u64, header: &LasHeader) -> Result<bool, IoError> {
-    let start = header.offset_to_points;
-    if start + 8 > len {
-        return Err(IoError::truncated(Format::Laz, "the file ends before the compressed point data"));
-    }
-    let mut b8 = [0u8; 8];
-    file.seek(SeekFrom::Start(start))?;
-    file.read_exact(&mut b8)?;
-    let mut table = i64::from_le_bytes(b8);
-    if table <= start as i64 {
-        // laz then looks for the offset in the last 8 bytes of the file
-        file.seek(SeekFrom::Start(len - 8))?;
-        file.read_exact(&mut b8)?;
-        table = i64::from_le_bytes(b8);
-        if table <= start as i64 {
-            return Ok(false);
-        }
-    }
-    let table = table as u64;
-    if table.checked_add(8).is_none_or(|e| e > len) {
-        return Ok(false);
-    }
-    let mut b = [0u8; 8];
-    file.seek(SeekFrom::Start(table))?;
-    file.read_exact(&mut b)?;
-    let chunks = u64::from(u32::from_le_bytes([b[4], b[5], b[6], b[7]]));
-    let limit = (len - start).min(header.declared.saturating_add(1));
-    if chunks > limit {
-        return Err(IoError::corrupt(
-            Format::Laz,
-            format!("the LAZ chunk table claims {chunks} chunks, more than the file can hold ({limit})"),
-        ));
-    }
-    Ok(true)
-}
-
-/// The file as `laz` sees it. When the chunk table is missing (a cut file), `laz`'s own fallback
-/// fails before decoding anything, so we present an empty chunk table instead: the file grows by 8
-/// virtual bytes (table version 0, zero chunks) and the table pointer at the start of the point
-/// data points there. Fixed-size chunks decode sequentially without a table, so the points before
-/// the cut are decoded and counted.
-pub(crate) struct LazTail {
-    file: File,
-    len: u64,
-    start: u64,
-    patch: bool,
-    pos: u64,
-}
-
-impl Read for LazTail {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        if !self.patch {
-            return self.file.read(buf);
-        }
-        let (p, start, len) = (self.pos, self.start, self.len);
-        if p >= len + 8 {
-            return Ok(0);
-        }
-        let n = if p >= len {
-            let k = ((len + 8 - p) as usize).min(buf.len());
-            buf[..k].fill(0);
-            k
-        } else if p >= start && p < start + 8 {
-            let virt = len.to_le_bytes();
-            let k = ((start + 8 - p) as usize).min(buf.len());
-            let from = (p - start) as usize;
-            buf[..k].copy_from_slice(&virt[from..from + k]);
-            k
-        } else {
-            let lim = if p < start { start - p } else { len - p };
-            let want = (lim as usize).min(buf.len());
-            self.file.seek(SeekFrom::Start(p))?;
-            self.file.read(&mut buf[..want])?
-        };
-        self.pos += n as u64;
-        Ok(n)
-    }
-}
-
-impl Seek for LazTail {
-    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
-        if !self.patch {
-            return self.file.seek(to);
-        }
-        let end = (self.len + 8) as i64;
-        let p = match to {
-            SeekFrom::Start(p) => p as i64,
-            SeekFrom::End(d) => end + d,
-            SeekFrom::Current(d) => self.pos as i64 + d,
-        };
-        if p < 0 {
-            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before the start"));
-        }
-        self.pos = p as u64;
-        Ok(self.pos)
     }
 }
 
@@ -247,33 +203,34 @@ impl LasSource {
                 // The size was checked at open: a short read now means the file shrank under us.
                 IoError::from_read(Format::Las, "the point records", e)
             }),
-            Body::Laz { decoder, .. } => {
-                let mut done = 0usize;
-                let buf = &mut self.buf;
-                let res = catch_unwind(AssertUnwindSafe(|| {
-                    for rec in buf.chunks_exact_mut(rl) {
-                        decoder.decompress_one(rec)?;
-                        done += 1;
+            Body::Laz { rx, slab, at, .. } => {
+                let mut got = 0usize;
+                let want = n * rl;
+                let mut r = Ok(());
+                while got < want {
+                    if *at >= slab.len() {
+                        match rx.recv() {
+                            Ok(Ok(b)) => {
+                                *slab = b;
+                                *at = 0;
+                                continue;
+                            }
+                            Ok(Err(e)) => {
+                                r = Err(e);
+                                break;
+                            }
+                            Err(_) => {
+                                r = Err(IoError::corrupt(Format::Laz, "the LAZ decoder stopped early"));
+                                break;
+                            }
+                        }
                     }
-                    Ok::<(), std::io::Error>(())
-                }));
-                match res {
-                    Ok(Ok(())) => Ok(()),
-                    Ok(Err(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
-                        Err(IoError::CountMismatch { declared: self.header.declared, found: self.next + done as u64 })
-                    }
-                    Ok(Err(e)) => Err(IoError::corrupt(
-                        Format::Laz,
-                        format!("the compressed data of point {} cannot be decoded: {e}", self.next + done as u64),
-                    )),
-                    Err(_) => {
-                        note_decoder_panic();
-                        Err(IoError::corrupt(
-                            Format::Laz,
-                            format!("the LAZ decoder failed on the compressed data near point {}", self.next + done as u64),
-                        ))
-                    }
+                    let k = (want - got).min(slab.len() - *at);
+                    self.buf[got..got + k].copy_from_slice(&slab[*at..*at + k]);
+                    got += k;
+                    *at += k;
                 }
+                r
             }
         };
         if let Err(e) = r {

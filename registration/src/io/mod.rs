@@ -31,6 +31,7 @@ mod las_header;
 mod las_read;
 mod las_records;
 mod las_write;
+mod laz_guard;
 mod lzf;
 mod pcd;
 mod ply_header;

@@ -80,3 +80,6 @@ pub fn max_diff(a: &PointCloud, b: &PointCloud) -> f64 {
     assert_eq!(a.len(), b.len(), "point counts differ");
     a.points.iter().zip(&b.points).map(|(p, q)| (p - q).abs().max()).fold(0.0, f64::max)
 }
+
+pub mod mutate;
+pub mod seeds;
