@@ -19,7 +19,7 @@ const CHUNK: usize = 1 << 16;
 /// is finer (then its scale and offsets are kept, losslessly). Returns the points written.
 pub fn convert_to_laz(src: &Path, dst: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<u64, IoError> {
     // Pass 1: validate and find the bounds.
-    let mut source = open_source(src)?;
+    let mut source = super::source::open_with(src, true)?;
     let info = source.summary_hint().clone();
     let total = info.bytes_total.saturating_mul(2);
     let mut bounds = Bounds::empty();

@@ -33,10 +33,16 @@ enum Body {
     Laz { rx: Receiver<Result<Vec<u8>, IoError>>, slab: Vec<u8>, at: usize, pos: Arc<AtomicU64> },
 }
 
-/// Stack of the LAZ decoder thread. `laz`'s GPS-time decoder for point formats 6–10 recurses once
-/// per "skip" code it decodes, so corrupt data can recurse very deep; a stack overflow aborts the
-/// process and cannot be caught. A large stack (virtual memory, committed only as touched) makes
-/// the recursion end by running out of input first on everything the fuzzer has produced.
+/// Stack of the LAZ decoder thread (virtual memory, committed only as touched).
+///
+/// `laz`'s GPS-time decoder for point formats 6–10 calls itself once per "switch sequence" code
+/// it decodes, so a corrupt GPS layer recurses in proportion to its size: an 11 KB layer of 0xFF
+/// bytes reaches ~1.2 GB of stack. A stack overflow aborts the process and cannot be caught.
+/// Hence: [`scan_file`](super::scan_file) (the upload path) does not decode that layer at all
+/// (`laz`'s selective decompression), and full reads run here on a 2 GiB stack, which covers
+/// corrupt layers up to ~18 KB. **Known limit:** a crafted format 6–10 LAZ with a larger corrupt
+/// GPS layer can still abort a process calling `read_file`/`convert_to_laz`/`open_source` on it;
+/// run those on untrusted files in a child process.
 const LAZ_STACK: usize = 2 << 30;
 
 struct LasSource {
@@ -61,7 +67,7 @@ pub(crate) fn note_decoder_panic() {
     DECODER_PANICS.fetch_add(1, Ordering::Relaxed);
 }
 
-pub(crate) fn open(mut file: File, len: u64) -> Result<Box<dyn PointSource>, IoError> {
+pub(crate) fn open(mut file: File, len: u64, scan_only: bool) -> Result<Box<dyn PointSource>, IoError> {
     let header = read_header(&mut file, len)?;
     let fmt = header.file_format();
     let f = header.format_id;
@@ -84,7 +90,7 @@ pub(crate) fn open(mut file: File, len: u64) -> Result<Box<dyn PointSource>, IoE
     };
     let layout = Layout::new(f, header.record_len);
     let body = if header.compressed {
-        open_laz(file, len, &header)?
+        open_laz(file, len, &header, scan_only)?
     } else {
         let rl = u64::from(header.record_len);
         let found = len.saturating_sub(header.offset_to_points) / rl;
@@ -97,7 +103,7 @@ pub(crate) fn open(mut file: File, len: u64) -> Result<Box<dyn PointSource>, IoE
     Ok(Box::new(LasSource { info, header, layout, body, next: 0, buf: Vec::new(), failed: false }))
 }
 
-fn open_laz(mut file: File, len: u64, header: &LasHeader) -> Result<Body, IoError> {
+fn open_laz(mut file: File, len: u64, header: &LasHeader, scan_only: bool) -> Result<Body, IoError> {
     let fmt = Format::Laz;
     let raw_vlr = header
         .laszip_vlr
@@ -121,7 +127,12 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader) -> Result<Body, IoErro
     let (counted, pos) = Counted::new(tail);
     pos.store(start, Ordering::Relaxed);
     let reader = BufReader::with_capacity(1 << 16, counted);
-    let made = catch_unwind(AssertUnwindSafe(|| laz::LasZipDecompressor::new(reader, vlr)));
+    let selection = if scan_only {
+        laz::DecompressionSelection::all().skip_gps_time()
+    } else {
+        laz::DecompressionSelection::all()
+    };
+    let made = catch_unwind(AssertUnwindSafe(|| laz::LasZipDecompressor::selective(reader, vlr, selection)));
     let decoder = match made {
         Ok(Ok(d)) => d,
         Ok(Err(e)) => return Err(laz_error(e, "the LAZ chunk table")),

@@ -76,7 +76,7 @@ fn summarize(info: &SourceInfo, points: u64, bounds: Bounds) -> CloudSummary {
 /// One streaming pass over a file: validates it completely and summarises it without holding the
 /// points in memory. `progress(bytes_done, bytes_total)` is called after every chunk.
 pub fn scan_file(path: &Path, limits: &ScanLimits, progress: &mut dyn FnMut(u64, u64)) -> Result<CloudSummary, IoError> {
-    let mut src = open_source(path)?;
+    let mut src = source::open_with(path, true)?;
     let info = src.summary_hint().clone();
     if info.declared_points.is_some_and(|d| d > limits.max_points) {
         return Err(IoError::TooManyPoints { limit: limits.max_points });

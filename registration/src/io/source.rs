@@ -64,6 +64,13 @@ pub trait PointSource: Send {
 
 /// Opens `path` as a streaming source, recognising its format from its first bytes.
 pub fn open_source(path: &Path) -> Result<Box<dyn PointSource>, IoError> {
+    open_with(path, false)
+}
+
+/// Like [`open_source`]; with `scan_only`, a source may skip decoding attributes that a scan does
+/// not report. LAZ uses it to skip the GPS-time layer of point formats 6–10, whose decoder in `laz`
+/// recurses without bound on corrupt data (see `las_read`).
+pub(crate) fn open_with(path: &Path, scan_only: bool) -> Result<Box<dyn PointSource>, IoError> {
     let mut file = File::open(path)?;
     let len = file.metadata()?.len();
     if len == 0 {
@@ -74,7 +81,7 @@ pub fn open_source(path: &Path) -> Result<Box<dyn PointSource>, IoError> {
     file.seek(SeekFrom::Start(0))?;
     let format = super::sniff(&head).ok_or(IoError::UnknownFormat)?;
     match format {
-        Format::Las | Format::Laz => super::las_read::open(file, len),
+        Format::Las | Format::Laz => super::las_read::open(file, len, scan_only),
         Format::Ply => super::ply_read::open(file, len),
         Format::Pcd => super::pcd::open(file, len),
         Format::E57 => super::e57::open(path, file, len),
