@@ -13,6 +13,7 @@
 #![deny(missing_docs)]
 
 pub mod assignment;
+pub mod camera;
 pub mod config;
 pub mod detection;
 pub mod error;
