@@ -117,7 +117,7 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader, scan_only: bool) -> Re
         ));
     }
     let table_ok = check_chunk_table(&mut file, len, header)?;
-    check_layered_chunks(&mut file, len, header, raw_vlr, &vlr)?;
+    let complete = check_layered_chunks(&mut file, len, header, raw_vlr, &vlr)?;
     if !table_ok && vlr.uses_variable_size_chunks() {
         return Err(IoError::truncated(fmt, "the LAZ chunk table is missing, and this file's variable-size chunks need it"));
     }
@@ -146,13 +146,13 @@ fn open_laz(mut file: File, len: u64, header: &LasHeader, scan_only: bool) -> Re
     std::thread::Builder::new()
         .name("laz-decoder".into())
         .stack_size(LAZ_STACK)
-        .spawn(move || decode_all(decoder, declared, rl, &tx))?;
+        .spawn(move || decode_all(decoder, declared, rl, complete, &tx))?;
     Ok(Body::Laz { rx, slab: Vec::new(), at: 0, pos })
 }
 
 /// The decoder thread: decodes every declared record in slabs, sending each; on failure sends the
 /// error and stops. Stops early when the receiver is dropped.
-fn decode_all(mut decoder: LazDecoder, declared: u64, rl: usize, tx: &SyncSender<Result<Vec<u8>, IoError>>) {
+fn decode_all(mut decoder: LazDecoder, declared: u64, rl: usize, complete: bool, tx: &SyncSender<Result<Vec<u8>, IoError>>) {
     let per_slab = (SLAB_BYTES / rl).max(1) as u64;
     let mut done = 0u64;
     while done < declared {
@@ -168,7 +168,13 @@ fn decode_all(mut decoder: LazDecoder, declared: u64, rl: usize, tx: &SyncSender
         }));
         let err = match res {
             Ok(Ok(())) => None,
-            Ok(Err(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => Some(IoError::CountMismatch { declared, found: done + k as u64 }),
+            Ok(Err(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof && !complete => {
+                Some(IoError::CountMismatch { declared, found: done + k as u64 })
+            }
+            Ok(Err(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => Some(IoError::corrupt(
+                Format::Laz,
+                format!("the compressed data of point {} ends early although the file is complete (corrupt layer)", done + k as u64),
+            )),
             Ok(Err(e)) => Some(IoError::corrupt(
                 Format::Laz,
                 format!("the compressed data of point {} cannot be decoded: {e}", done + k as u64),

@@ -118,18 +118,20 @@ impl Seek for LazTail {
 /// Walks the layered chunks from the start of the point data: each is the first point raw, a u32
 /// point count, one u32 size per layer, then the layers. Refuses layers that overrun the file
 /// (`Truncated`) and counts that exceed the declared points (`Corrupt`). Point-wise chunks (formats
-/// 0–5) are not layered and need no check.
+/// 0–5) are not layered and need no check. Returns true when the file is layered and every declared
+/// point lies in a chunk whose layers are all present: a decoder running out of bytes then means
+/// corrupt data, not a cut file.
 pub(crate) fn check_layered_chunks(
     file: &mut File,
     len: u64,
     header: &LasHeader,
     raw_vlr: &[u8],
     vlr: &laz::LazVlr,
-) -> Result<(), IoError> {
+) -> Result<bool, IoError> {
     let fmt = Format::Laz;
     let compressor = raw_vlr.get(..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
     if compressor != Some(3) {
-        return Ok(());
+        return Ok(false);
     }
     let words: u64 = vlr
         .items()
@@ -170,5 +172,5 @@ pub(crate) fn check_layered_chunks(
         pos += head + total;
         chunk += 1;
     }
-    Ok(())
+    Ok(left == 0)
 }
