@@ -117,6 +117,10 @@ def main():
     trackers += [("sitetwin default offline", ("ours-offline", "default"))]
     mh = mm.metrics.create()
     speed = {}
+    # Warm-up (imports, lazy initialisation, caches) so the first timed tracker is not penalised.
+    warm = np.loadtxt(root / seqs[0] / "det.txt", delimiter=",", ndmin=2)
+    for _, mk in ultralytics_trackers():
+        run_ultra(mk, warm, int(warm[:, 0].max()), out / "warmup.txt")
     for name, (kind, spec) in trackers:
         accs, frames, secs = [], 0, 0.0
         for s in seqs:

@@ -103,7 +103,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 for _ in 0..reps.max(1) {
                     let r = if off { track_sequence_offline(&s.frames, 1, cfg.clone(), s.fps, &off_cfg)? } else { track_sequence(&s.frames, 1, cfg.clone(), s.fps)? };
                     best = best.min(r.update_seconds);
-                    updates = updates.max(0);
                     run = Some(r);
                 }
                 let run = run.ok_or("no run")?;

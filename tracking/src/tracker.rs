@@ -326,12 +326,12 @@ impl Tracker {
         let d = iou_distance(&a, &b);
         let mut drop_a = vec![false; a.len()];
         let mut drop_b = vec![false; b.len()];
-        for i in 0..a.len() {
-            for j in 0..b.len() {
+        for (i, da) in drop_a.iter_mut().enumerate() {
+            for (j, db) in drop_b.iter_mut().enumerate() {
                 if d.get(i, j) < self.config.duplicate_iou_distance {
                     let ta = self.active[i].last_frame - self.active[i].start_frame;
                     let tb = self.lost[j].last_frame - self.lost[j].start_frame;
-                    if ta > tb { drop_b[j] = true } else { drop_a[i] = true }
+                    if ta > tb { *db = true } else { *da = true }
                 }
             }
         }

@@ -60,10 +60,8 @@ fn convert(d: JsonDetection, name: &str, line: usize, k: usize) -> Result<Detect
             Some(Box::new(arr))
         }
     };
-    if let Some(e) = &d.embedding {
-        if !e.iter().all(|x| x.is_finite()) {
-            return Err(bad("embedding is not finite".into()));
-        }
+    if d.embedding.as_ref().is_some_and(|e| !e.iter().all(|x| x.is_finite())) {
+        return Err(bad("embedding is not finite".into()));
     }
     Ok(Detection { bbox: BBox { x1, y1, x2, y2 }, score: d.score, class: d.class, keypoints, embedding: d.embedding })
 }

@@ -143,7 +143,7 @@ pub(crate) fn hota(frames: &[Frame]) -> HotaSummary {
     let mut tp = vec![0u64; NA];
     let mut fn_ = vec![0u64; NA];
     let mut fp = vec![0u64; NA];
-    let mut loc = vec![0.0f64; NA];
+    let mut loc = [0.0f64; NA];
     let mut counts: Vec<HashMap<(usize, usize), f64>> = vec![HashMap::new(); NA];
     for (s, (gi, ti)) in sims.iter().zip(&ids) {
         let mut cost = CostMatrix::filled(s.rows(), s.cols(), 0.0);
