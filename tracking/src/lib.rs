@@ -9,6 +9,16 @@
 //! type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
 //! and HOTA with py-motmetrics' conventions).
 //!
+//! How it is measured (all on the shared MOT15 sequences, same public detections):
+//! - `cargo run --release -p sitetwin-tracking --example mot15 -- paper default --offline` prints
+//!   per-sequence MOTA / IDF1 / IDSW / HOTA and single-threaded `update()` frames/s;
+//! - `tests/mot15_reference.rs`: the `paper` preset within 1 point of ultralytics BoT-SORT's
+//!   published reference figures, the `default` preset better overall on MOTA, IDF1 and IDSW;
+//! - `tests/eval_mot_vs_motmetrics.rs` and `tests/hota_vs_trackeval.rs`: our metrics against
+//!   py-motmetrics 1.4 and TrackEval (when `scripts/mot_venv.sh` / `scripts/mot_hota_venv.sh` made
+//!   their venvs);
+//! - `scripts/mot_compare.sh`: ultralytics BOTSORT/BYTETracker next to `sitetwin track` (large venv).
+//!
 //! The crate knows nothing of HTTP or databases.
 #![deny(missing_docs)]
 

@@ -28,10 +28,10 @@ pub fn track_sequence(frames: &[FrameDetections], first_frame: u64, cfg: Tracker
     run(frames, first_frame, cfg, fps, false)
 }
 
-/// The offline variant (look-ahead allowed): with [`OfflineConfig::lookahead_birth`], tracks are
-/// born from any first-association detection, their tentative frames are reported too, and a
-/// track survives only if it ever matched a detection scoring ≥ the config's `new_track_thresh`;
-/// then [`postprocess`] drops short tracks and interpolates gaps.
+/// The offline variant (look-ahead allowed): a track's tentative frames (before it was confirmed)
+/// are reported too once it is confirmed; with [`OfflineConfig::lookahead_birth`] tracks are born
+/// from any first-association detection and survive only if they ever matched a detection scoring
+/// ≥ the config's `new_track_thresh`; then [`postprocess`] drops short tracks and interpolates gaps.
 pub fn track_sequence_offline(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64, off: &OfflineConfig) -> Result<SequenceRun> {
     let mut r = if off.lookahead_birth {
         let strict = cfg.new_track_thresh;
@@ -45,7 +45,7 @@ pub fn track_sequence_offline(frames: &[FrameDetections], first_frame: u64, cfg:
         r.rows.retain(|row| best.get(&row.id).is_some_and(|b| *b >= strict));
         r
     } else {
-        run(frames, first_frame, cfg, fps, false)?
+        run(frames, first_frame, cfg, fps, true)?
     };
     r.rows = postprocess(&r.rows, off);
     Ok(r)

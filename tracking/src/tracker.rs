@@ -232,7 +232,7 @@ impl Tracker {
             }
             let mut t = Track::new(self.next_id, d, frame, &kf, &cfg.foot);
             self.next_id += 1;
-            if frame == 1 {
+            if frame == 1 || cfg.min_hits <= 1 {
                 t.state = Lifecycle::Confirmed;
             }
             born.push(t);
