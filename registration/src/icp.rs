@@ -11,7 +11,9 @@
 //!
 //! Stopping (as Open3D's `ICPConvergenceCriteria`, whose "relative" tolerances are absolute changes):
 //! a stage ends when fitness and inlier RMSE of the correspondence set both change by less than their
-//! tolerance, or the step is below 1e-7 rad and 1e-7 × distance, or after `max_iterations`.
+//! tolerance, or the step is below [`STEP_ROTATION`] and [`STEP_TRANSLATION`] × distance (the
+//! fitness test alone rarely fires on large clouds, where one point crossing the threshold changes
+//! fitness by more than 1e-6), or after `max_iterations`.
 
 use nalgebra::{Matrix4, Point3, Vector3};
 use rayon::prelude::*;
@@ -76,6 +78,11 @@ impl Default for IcpParams {
     }
 }
 
+/// A stage also ends when a step rotates by less than this (radians)...
+pub const STEP_ROTATION: f64 = 1e-5;
+/// ...and translates by less than this fraction of the stage's distance (1e-4 × 0.25 m = 25 µm).
+pub const STEP_TRANSLATION: f64 = 1e-4;
+
 /// What one stage of the schedule did.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct IcpStage {
@@ -83,7 +90,8 @@ pub struct IcpStage {
     pub distance: f64,
     /// Iterations run.
     pub iterations: usize,
-    /// True when the criteria stopped it (not the iteration cap).
+    /// True when the criteria stopped it, or it reached the cap with a last step within 10× the step
+    /// tolerances (settled).
     pub converged: bool,
     /// Share of source points with a correspondence at the end.
     pub fitness: f64,
@@ -141,16 +149,16 @@ pub fn icp(
     let mut conditioning = 1.0;
     for &dist in &params.distances {
         let kernel = params.kernel.with_scale(params.kernel_ratio * dist);
-        let d2 = dist * dist;
         let (mut prev_fit, mut prev_rmse) = (-1.0, -1.0);
         let mut stage = IcpStage { distance: dist, iterations: 0, converged: false, fitness: 0.0, inlier_rmse: 0.0 };
+        let mut last_step = (f64::INFINITY, f64::INFINITY);
         for _ in 0..params.criteria.max_iterations {
             let pairs: Vec<(Point3<f64>, usize, f64)> = src
                 .par_iter()
                 .filter_map(|p| {
                     let q = transform_point(&t, p);
-                    let n = dst_tree.nearest(&q)?;
-                    (n.dist_sq <= d2).then_some((q, n.index, n.dist_sq))
+                    let n = dst_tree.nearest_within(&q, dist)?;
+                    Some((q, n.index, n.dist_sq))
                 })
                 .collect();
             let fit = pairs.len() as f64 / src.len() as f64;
@@ -180,7 +188,11 @@ pub fn icp(
                             conditioning = s.conditioning;
                             s.delta.to_homogeneous()
                         }
-                        None => break,
+                        None => {
+                            // Singular normal equations: some motion is unconstrained.
+                            conditioning = 0.0;
+                            break;
+                        }
                     }
                 }
                 None => {
@@ -194,10 +206,16 @@ pub fn icp(
             t = delta * t;
             let ang = rotation_angle(&delta.fixed_view::<3, 3>(0, 0).into_owned());
             let tr = delta.fixed_view::<3, 1>(0, 3).norm();
-            if ang < 1e-7 && tr < 1e-7 * dist.max(1.0) {
+            last_step = (ang, tr);
+            if ang < STEP_ROTATION && tr < STEP_TRANSLATION * dist {
                 stage.converged = true;
                 break;
             }
+        }
+        // At the cap, a stage whose last step was within 10× the step tolerances has settled (it is
+        // trading a few boundary points back and forth), which we count as converged.
+        if !stage.converged && last_step.0 < 10.0 * STEP_ROTATION && last_step.1 < 10.0 * STEP_TRANSLATION * dist {
+            stage.converged = true;
         }
         stages.push(stage);
     }

@@ -34,9 +34,10 @@ pub fn evaluate(src: &[Point3<f64>], dst_tree: &KdTree, t: &Matrix4<f64>, thresh
 
 /// Evaluates `t` at several thresholds with one nearest-neighbour search per source point.
 pub fn evaluate_thresholds(src: &[Point3<f64>], dst_tree: &KdTree, t: &Matrix4<f64>, thresholds: &[f64]) -> Vec<Evaluation> {
+    let max = thresholds.iter().copied().fold(0.0, f64::max);
     let d2: Vec<f64> = src
         .par_iter()
-        .map(|p| dst_tree.nearest(&transform_point(t, p)).map_or(f64::INFINITY, |n| n.dist_sq))
+        .map(|p| dst_tree.nearest_within(&transform_point(t, p), max).map_or(f64::INFINITY, |n| n.dist_sq))
         .collect();
     thresholds
         .iter()

@@ -91,6 +91,42 @@ pub fn above_centroid(points: &[Point3<f64>]) -> Point3<f64> {
 /// neighbourhood (all points identical).
 pub fn pca_normal<'a>(pts: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Option<Vector3<f64>> {
     let (cov, _) = covariance(pts)?;
+    smallest_eigenvector(&cov)
+}
+
+/// Unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix, `None` when the matrix is
+/// zero. Closed form for the eigenvalues (trigonometric solution of the characteristic cubic), then
+/// the eigenvector as the largest cross product of two rows of (A − λI), with a fallback to the
+/// iterative solver when the smallest eigenvalue is (nearly) repeated.
+pub fn smallest_eigenvector(cov: &Matrix3<f64>) -> Option<Vector3<f64>> {
+    let scale = cov.abs().max();
+    if !(scale > 0.0) || !scale.is_finite() {
+        return None;
+    }
+    let a = cov / scale;
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let q = a.trace() / 3.0;
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if p > 1e-12 {
+        let b = (a - Matrix3::identity() * q) / p;
+        let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+        let phi = r.acos() / 3.0;
+        let l_max = q + 2.0 * p * phi.cos();
+        let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+        let l_mid = 3.0 * q - l_max - l_min;
+        // Well separated from the middle eigenvalue: cross products of rows of A − λI.
+        if (l_mid - l_min) > 1e-6 * (l_max - l_min).max(1e-300) {
+            let m = a - Matrix3::identity() * l_min;
+            let (r0, r1, r2) = (m.row(0).transpose(), m.row(1).transpose(), m.row(2).transpose());
+            let c = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+            let best = c.iter().max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+            let n = best.norm();
+            if n > 1e-12 {
+                return Some(best / n);
+            }
+        }
+    }
     let eig = cov.symmetric_eigen();
     let (mut imin, mut imax) = (0, 0);
     for i in 1..3 {
@@ -161,5 +197,27 @@ mod tests {
         let same = vec![Point3::new(1.0, 1.0, 1.0); 10];
         let tree = KdTree::new(&same);
         assert!(estimate_normals(&same, &tree, &NormalParams::default()).iter().all(|n| n.norm() == 0.0));
+    }
+}
+
+#[cfg(test)]
+mod eigen_tests {
+    use nalgebra::{Rotation3, Vector3};
+
+    use super::*;
+
+    #[test]
+    fn closed_form_eigenvector_matches_the_iterative_solver() {
+        for (i, ev) in [[1.0, 2.0, 3.0], [1e-6, 0.5, 0.5], [0.2, 0.2, 4.0], [3.0, 3.0, 3.0]].iter().enumerate() {
+            let r = Rotation3::from_euler_angles(0.3 * i as f64, 1.1, -0.4);
+            let d = Matrix3::from_diagonal(&Vector3::new(ev[0], ev[1], ev[2]));
+            let a = r * d * r.transpose();
+            let n = smallest_eigenvector(&a).unwrap();
+            let lambda = (a * n).dot(&n);
+            let emin = ev.iter().copied().fold(f64::INFINITY, f64::min);
+            assert!((lambda - emin).abs() < 1e-9, "{ev:?}: {lambda}");
+            assert!((n.norm() - 1.0).abs() < 1e-12);
+        }
+        assert!(smallest_eigenvector(&Matrix3::zeros()).is_none());
     }
 }

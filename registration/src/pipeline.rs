@@ -10,8 +10,9 @@
 //! 4. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
 //! 5. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
 //! 6. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
-//! 7. **icp** — point-to-plane ICP on the full clouds, distances 4 → 2 → 1 → ½ voxel, Tukey kernel
-//!    ([`crate::icp`]); target normals on the full target. If global registration found nothing, or
+//! 7. **icp** — point-to-plane ICP against the full target (normals on the full target), distances
+//!    4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`]): the coarse stages move the downsampled
+//!    source, the finest stage every source point. If global registration found nothing, or
 //!    its ICP ends worse than ICP from the initial transform, the better of the two is kept.
 //! 8. **evaluate** — fitness and inlier RMSE of the full source at each threshold
 //!    ([`crate::metrics`]), then the verdict ([`Convergence`]).
@@ -182,7 +183,8 @@ impl Convergence {
 /// Time and size of one stage.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StageReport {
-    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp`, `evaluate`).
+    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (target
+    /// tree and normals of the full target), `icp`, `evaluate`).
     pub name: &'static str,
     /// Wall-clock seconds.
     pub seconds: f64,
@@ -368,21 +370,39 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
     let dst_tree = KdTree::new(&dst);
     let dst_normals = match settings.icp_method {
         IcpMethod::PointToPlane => {
-            let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 30, orientation: Orientation::None };
+            // 20 neighbours (not 30) on the full target: the cloud is denser than the downsampled one.
+            let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 20, orientation: Orientation::None };
             Some(estimate_normals(&dst, &dst_tree, &np))
         }
         IcpMethod::PointToPoint => None,
     };
-    let ip = IcpParams {
+    lap("icp_normals", [0, dst.len()], &mut stages);
+    let distances: Vec<f64> = settings.icp_distances_voxels.iter().map(|d| d * voxel).collect();
+    let params_for = |d: &[f64]| IcpParams {
         method: settings.icp_method,
-        distances: settings.icp_distances_voxels.iter().map(|d| d * voxel).collect(),
+        distances: d.to_vec(),
         kernel: RobustKernel::Tukey(1.0),
         kernel_ratio: 1.0,
         criteria: settings.icp_criteria,
     };
-    let finest = ip.distances.iter().copied().fold(f64::INFINITY, f64::min);
+    let (coarse_d, fine_d) = distances.split_at(distances.len() - 1);
+    let (coarse_p, fine_p) = (params_for(coarse_d), params_for(fine_d));
     let score = |r: &IcpResult| r.stages.last().map_or(0.0, |s| s.fitness);
-    let run = |t: &Matrix4<f64>| icp(&src, &dst, &dst_tree, dst_normals.as_deref(), t, &ip);
+    // Coarse stages move the downsampled source (they only need to get close); the last, finest
+    // stage uses every source point.
+    let run = |t: &Matrix4<f64>| -> Result<IcpResult> {
+        let mut stages = Vec::new();
+        let mut t = *t;
+        if !coarse_d.is_empty() {
+            let c = icp(&src_down, &dst, &dst_tree, dst_normals.as_deref(), &t, &coarse_p)?;
+            stages.extend(c.stages);
+            t = c.transform;
+        }
+        let mut f = icp(&src, &dst, &dst_tree, dst_normals.as_deref(), &t, &fine_p)?;
+        stages.extend(f.stages);
+        f.stages = stages;
+        Ok(f)
+    };
     let mut kept: (IcpResult, &'static str) = match global_t {
         Some(t) => (run(&t)?, "global"),
         None => (run(&Matrix4::identity())?, "init"),
@@ -415,7 +435,6 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
     } else {
         Convergence::Converged
     };
-    let _ = finest;
     lap("evaluate", [src.len(), dst.len()], &mut stages);
     progress("done", 1.0);
 

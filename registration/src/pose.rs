@@ -85,7 +85,8 @@ impl Prior {
 
 /// Parses a 4×4 matrix written as 16 whitespace- or comma-separated numbers, row by row (the
 /// `gt_source_to_target.txt` and `--init` format). The last row must be 0 0 0 1 and the rotation
-/// block orthonormal to 1e-4 (text matrices often carry 6–9 digits).
+/// block orthonormal to 1e-3 (text matrices often carry 6–9 digits, and published ground truths are
+/// not always orthonormalised: 3DMatch's demo pair is off by 1.2e-4). See [`orthonormalise`].
 pub fn parse_matrix4(text: &str) -> Result<Matrix4<f64>> {
     let vals: Vec<f64> = text
         .split(|c: char| c.is_whitespace() || c == ',' || c == '[' || c == ']')
@@ -104,7 +105,7 @@ pub fn parse_matrix4(text: &str) -> Result<Matrix4<f64>> {
         return Err(RegistrationError::InvalidInput("the last row of a rigid transform must be 0 0 0 1".into()));
     }
     let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-    if (r.transpose() * r - Matrix3::identity()).norm() > 1e-4 || r.determinant() < 0.0 {
+    if (r.transpose() * r - Matrix3::identity()).norm() > 1e-3 || r.determinant() < 0.0 {
         return Err(RegistrationError::InvalidInput("the matrix is not a rigid transform (rotation block not orthonormal)".into()));
     }
     Ok(m)

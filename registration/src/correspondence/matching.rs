@@ -18,7 +18,7 @@ use nalgebra::Point3;
 use super::Correspondence;
 use crate::features::Fpfh;
 use crate::pose::Prior;
-use crate::search::FeatureTree;
+use crate::search::feature_knn;
 
 /// Matching options.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,29 +64,25 @@ pub fn match_features(src: &[Fpfh], dst: &[Fpfh], params: &MatchParams, gate: Op
     if src.is_empty() || dst.is_empty() {
         return Vec::new();
     }
-    let src_tree = FeatureTree::new(src);
-    let dst_tree = FeatureTree::new(dst);
-    let k = params.gated_candidates.max(1);
-    let fwd: Vec<Option<usize>> = src
-        .par_iter()
-        .enumerate()
-        .map(|(i, f)| match gate {
-            None => dst_tree.nearest(f).map(|(j, _)| j),
-            Some(g) => dst_tree.knn(f, k).into_iter().find(|&j| g.admits(i, j, params.gate_margin)),
-        })
-        .collect();
+    let k = if gate.is_some() { params.gated_candidates.max(1) } else { 1 };
+    let choose = |nn: Vec<Vec<(usize, f32)>>, forward: bool| -> Vec<Option<usize>> {
+        nn.into_par_iter()
+            .enumerate()
+            .map(|(a, cands)| {
+                cands.into_iter().map(|(b, _)| b).find(|&b| match gate {
+                    None => true,
+                    Some(g) if forward => g.admits(a, b, params.gate_margin),
+                    Some(g) => g.admits(b, a, params.gate_margin),
+                })
+            })
+            .collect()
+    };
+    let fwd = choose(feature_knn(src, dst, k), true);
     let one_sided: Vec<Correspondence> = fwd.iter().enumerate().filter_map(|(i, j)| j.map(|j| (i, j))).collect();
     if !params.mutual {
         return one_sided;
     }
-    let bwd: Vec<Option<usize>> = dst
-        .par_iter()
-        .enumerate()
-        .map(|(j, f)| match gate {
-            None => src_tree.nearest(f).map(|(i, _)| i),
-            Some(g) => src_tree.knn(f, k).into_iter().find(|&i| g.admits(i, j, params.gate_margin)),
-        })
-        .collect();
+    let bwd = choose(feature_knn(dst, src, k), false);
     let mutual: Vec<Correspondence> = one_sided.iter().copied().filter(|&(i, j)| bwd[j] == Some(i)).collect();
     if mutual.len() >= params.min_mutual { mutual } else { one_sided }
 }

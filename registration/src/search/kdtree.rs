@@ -53,6 +53,16 @@ impl KdTree {
         Some(Neighbour { index: r.item as usize, dist_sq: r.distance })
     }
 
+    /// The nearest point to `q` if one lies within `radius` (metres). Faster than [`KdTree::nearest`]
+    /// when most queries have a near neighbour: the search prunes everything beyond the radius.
+    #[inline]
+    pub fn nearest_within(&self, q: &Point3<f64>, radius: f64) -> Option<Neighbour> {
+        let tree = self.tree.as_ref()?;
+        let k = NonZero::new(1usize)?;
+        let r = tree.query(&[q.x, q.y, q.z]).nearest_n::<SquaredEuclidean<f64>>(k).within(radius * radius).execute();
+        r.first().map(|n| Neighbour { index: n.item as usize, dist_sq: n.distance })
+    }
+
     /// Up to `k` nearest points to `q` within `radius` (metres), nearest first.
     pub fn knn_within(&self, q: &Point3<f64>, k: usize, radius: f64) -> Vec<Neighbour> {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k)) else {
@@ -103,6 +113,8 @@ mod tests {
             let n = tree.nearest(&q).unwrap();
             let (_, d) = brute(&pts, &q);
             assert!((n.dist_sq - d).abs() < 1e-12);
+            let w = tree.nearest_within(&q, 0.3);
+            assert_eq!(w.map(|n| n.index), (d <= 0.09).then(|| n.index));
             let k = tree.knn_within(&q, 10, 1.0);
             assert!(k.len() <= 10 && k.iter().all(|n| n.dist_sq <= 1.0));
             assert!(k.windows(2).all(|w| w[0].dist_sq <= w[1].dist_sq));

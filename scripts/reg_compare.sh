@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Registration comparison: Open3D 0.20's tutorial pipeline vs `sitetwin register`, same pairs, same
+# machine, same run. Prints pose errors (rotation angle of GT^-1*T, source-centroid displacement)
+# and per-stage time ratios. Not part of CI (it installs Open3D and takes minutes).
+#
+#   scripts/reg_compare.sh [--quick]      (--quick skips the 0.1 m-voxel SERC run)
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/.." && pwd)"
+"$here/reg_venv.sh"
+"$here/.venv-o3d/bin/python" -c "import laspy, lazrs" 2>/dev/null || "$here/.venv-o3d/bin/pip" install -q "laspy[lazrs]" >&2
+target_dir="${CARGO_TARGET_DIR:-$root/target}"
+(cd "$root" && cargo build --release --bin sitetwin >&2)
+data="${SITETWIN_SHARED_DATA:-$root/../shared/data}"
+exec "$here/.venv-o3d/bin/python" "$here/reg_compare.py" --bin "$target_dir/release/sitetwin" --data "$data" "$@"
