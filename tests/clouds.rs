@@ -272,5 +272,28 @@ async fn crs_parameter(app: &TestApp) {
     let (s, plain) = upload(app, &site, "?name=c", ply).await;
     assert_eq!(s, 201);
     assert!(plain["crs"].is_null());
+
+    // autzen's CRS (NAD83 / Oregon Lambert, feet) is one we cannot convert: the site keeps no origin
+    // rather than a guessed one.
+    let (_, got) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
+    assert!(got["origin"].is_null(), "{got}");
+
+    // The SERC drone lidar is in UTM 18N on WGS84: a site without an origin takes it from the cloud.
+    let serc = new_site(app, "serc").await;
+    let laz = std::fs::read(data.join("registration/serc_als_to_uls/target.laz")).unwrap();
+    let (s, cloud) = upload(app, &serc, "?kind=uav", laz).await;
+    assert_eq!(s, 201, "{cloud}");
+    let (_, site_now) = app.json(request("GET", &format!("/api/v1/sites/{serc}"))).await;
+    let o = &site_now["origin"];
+    let (lat, lon) = (o["lat"].as_f64().expect("origin set"), o["lon"].as_f64().unwrap());
+    // The Smithsonian Environmental Research Center, Maryland.
+    assert!((38.8..39.0).contains(&lat) && (-76.6..-76.5).contains(&lon), "{o}");
+    // A site that already has an origin keeps it.
+    let fixed = app.json(json_request("POST", "/api/v1/sites", json!({"name": "fixed", "origin": {"lat": 1.0, "lon": 2.0, "h": 3.0}}))).await.1;
+    let fixed_id = fixed["id"].as_str().unwrap();
+    let laz = std::fs::read(data.join("registration/serc_als_to_uls/target.laz")).unwrap();
+    assert_eq!(upload(app, fixed_id, "", laz).await.0, 201);
+    let (_, f) = app.json(request("GET", &format!("/api/v1/sites/{fixed_id}"))).await;
+    assert_eq!(f["origin"], json!({"lat": 1.0, "lon": 2.0, "h": 3.0}));
 }
 on_both_backends!(upload_crs, crs_parameter);

@@ -10,6 +10,7 @@ use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
+use sitetwin_registration::geodesy::Crs;
 use sitetwin_registration::io::{self as cloud_io, CrsInfo, IoError, ScanLimits};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
@@ -330,7 +331,37 @@ async fn store_upload(
         return Err(e.into());
     }
     tracing::info!(cloud = %row.id, site = %site_id, points = row.points, bytes = row.bytes, format = %row.format, "stored cloud");
+    adopt_origin(state, site_id, &row).await;
     Ok(row)
+}
+
+/// A site without an origin takes it from its first georeferenced cloud: the centre of the cloud's
+/// footprint at its lowest height, in WGS84. A CRS we cannot convert leaves the origin unset (the
+/// user can PATCH it); it never guesses.
+async fn adopt_origin(state: &AppState, site_id: &str, row: &CloudRow) {
+    let Some(crs_text) = row.crs.as_deref() else { return };
+    let crs = match parse_epsg(crs_text).ok() {
+        Some(code) => Crs::from_epsg(code),
+        None => Crs::from_wkt(crs_text),
+    };
+    let crs = match crs {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::info!(cloud = %row.id, reason = %e, "cloud CRS cannot give the site an origin");
+            return;
+        }
+    };
+    let centre = nalgebra::Point3::new((row.min[0] + row.max[0]) / 2.0, (row.min[1] + row.max[1]) / 2.0, row.min[2]);
+    let g = crs.to_geodetic(&centre);
+    if !(g.lat.is_finite() && g.lon.is_finite() && g.h.is_finite() && (-90.0..=90.0).contains(&g.lat)) {
+        return;
+    }
+    let origin = crate::storage::sites::Origin { lat: g.lat, lon: g.lon, h: g.h };
+    match crate::storage::sites::set_origin_if_unset(&state.db, site_id, origin).await {
+        Ok(true) => tracing::info!(site = %site_id, cloud = %row.id, lat = g.lat, lon = g.lon, h = g.h, "site origin taken from the cloud"),
+        Ok(false) => {}
+        Err(e) => tracing::warn!(site = %site_id, error = %e, "could not record the site origin"),
+    }
 }
 
 /// List a site's clouds.

@@ -11,6 +11,7 @@ mod middleware;
 pub mod sites;
 mod tokens;
 mod upload;
+mod web;
 
 use std::sync::Arc;
 
@@ -77,6 +78,7 @@ pub fn app(state: AppState) -> Router {
     let (router, openapi) = routes();
     let openapi = Arc::new(openapi);
     router
+        .route("/", axum::routing::get(web::index))
         .route(
             "/api/v1/openapi.json",
             axum::routing::get(move || {
