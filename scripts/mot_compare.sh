@@ -7,7 +7,11 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 venv="$here/.venv-ultra"
 [ -x "$venv/bin/python" ] || bash "$here/mot_compare_venv.sh"
-target="${CARGO_TARGET_DIR:-$root/target}"
-(cd "$root" && cargo build --release --quiet --bin sitetwin)
+# SITETWIN_BIN=path uses an existing release binary instead of building one.
+if [ -z "${SITETWIN_BIN:-}" ]; then
+  target="${CARGO_TARGET_DIR:-$root/target}"
+  (cd "$root" && cargo build --release --quiet --bin sitetwin)
+  SITETWIN_BIN="$target/release/sitetwin"
+fi
 cd "$here"
-exec "$venv/bin/python" mot_compare.py --sitetwin "$target/release/sitetwin" "$@"
+exec "$venv/bin/python" mot_compare.py --sitetwin "$SITETWIN_BIN" "$@"

@@ -131,13 +131,19 @@ impl Tracker {
 
     /// Advances one frame. `motion` is the camera's 2×3 affine from the previous frame to this one
     /// (BoT-SORT's GMC), `None` for a static camera. Detections must have finite boxes with
-    /// non-negative size and finite scores (the readers in [`crate::io`] guarantee it).
+    /// non-negative size and scores in `[0, 1]`; anything else is an error and changes nothing.
     pub fn update(&mut self, detections: &[Detection], motion: Option<&Affine2>) -> Result<()> {
         for (k, d) in detections.iter().enumerate() {
             let b = &d.bbox;
             let finite = [b.x1, b.y1, b.x2, b.y2, d.score].iter().all(|v| v.is_finite());
             if !finite || b.width() < 0.0 || b.height() < 0.0 {
                 return Err(TrackingError::Input(format!("detection {k}: non-finite or negative-size box {b:?} / score {}", d.score)));
+            }
+            if !(0.0..=1.0).contains(&d.score) {
+                return Err(TrackingError::Input(format!(
+                    "detection {k}: score {} outside [0, 1] (the thresholds assume probabilities; rescale the detector's scores)",
+                    d.score
+                )));
             }
         }
         self.frame += 1;

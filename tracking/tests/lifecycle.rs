@@ -128,6 +128,8 @@ fn bad_detections_are_errors_not_panics() {
     assert!(tr.update(&[nan], None).is_err());
     let neg = Detection::new(BBox { x1: 5.0, y1: 0.0, x2: 1.0, y2: 1.0 }, 0.9);
     assert!(tr.update(&[neg], None).is_err());
+    assert!(tr.update(&[det(0.0, 3.5)], None).is_err(), "scores must be probabilities");
+    assert_eq!(tr.frame(), 0, "a rejected frame changes nothing");
     assert!(Tracker::new(TrackerConfig::default(), 0.0).is_err());
 }
 
