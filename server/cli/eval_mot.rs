@@ -23,23 +23,49 @@ pub struct EvalMotArgs {
 }
 
 fn load(path: &std::path::Path, kind: MotKind) -> Result<Vec<mot::MotRow>, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", path.display())))?;
-    mot::parse(&text, &path.display().to_string(), kind).map_err(|e| CliError::BadInput(e.to_string()))
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", path.display())))?;
+    mot::parse(&text, &path.display().to_string(), kind)
+        .map_err(|e| CliError::BadInput(e.to_string()))
 }
 
 fn pct(v: f64) -> String {
-    if v.is_finite() { format!("{:.1}", 100.0 * v) } else { "-".into() }
+    if v.is_finite() {
+        format!("{:.1}", 100.0 * v)
+    } else {
+        "-".into()
+    }
 }
 
 /// A human-readable one-block summary.
 pub fn table(s: &MotSummary) -> String {
     let mut out = format!(
         "MOTA {}  MOTP {:.3}  IDF1 {}  IDP {}  IDR {}\nIDSW {}  FP {}  FN {}  matches {}  GT {}  predictions {}\nMT {}  PT {}  ML {}  (of {} objects, {} frames)\n",
-        pct(s.mota), s.motp, pct(s.idf1), pct(s.idp), pct(s.idr), s.num_switches, s.num_false_positives, s.num_misses,
-        s.num_matches, s.num_objects, s.num_predictions, s.mostly_tracked, s.partially_tracked, s.mostly_lost, s.num_unique_objects, s.num_frames
+        pct(s.mota),
+        s.motp,
+        pct(s.idf1),
+        pct(s.idp),
+        pct(s.idr),
+        s.num_switches,
+        s.num_false_positives,
+        s.num_misses,
+        s.num_matches,
+        s.num_objects,
+        s.num_predictions,
+        s.mostly_tracked,
+        s.partially_tracked,
+        s.mostly_lost,
+        s.num_unique_objects,
+        s.num_frames
     );
     if let Some(h) = &s.hota {
-        out.push_str(&format!("HOTA {}  DetA {}  AssA {}  LocA {}\n", pct(h.hota), pct(h.deta), pct(h.assa), pct(h.loca)));
+        out.push_str(&format!(
+            "HOTA {}  DetA {}  AssA {}  LocA {}\n",
+            pct(h.hota),
+            pct(h.deta),
+            pct(h.assa),
+            pct(h.loca)
+        ));
     }
     out
 }

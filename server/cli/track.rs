@@ -50,14 +50,20 @@ fn bad(e: TrackingError) -> CliError {
 }
 
 /// Reads a detections file into frames.
-pub fn read_detections(path: &std::path::Path, camera: Option<&str>) -> Result<(Vec<FrameDetections>, bool), CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", path.display())))?;
+pub fn read_detections(
+    path: &std::path::Path,
+    camera: Option<&str>,
+) -> Result<(Vec<FrameDetections>, bool), CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", path.display())))?;
     let name = path.display().to_string();
     if tio::looks_like_jsonl(&text) {
         Ok((jsonl::parse(&text, &name, camera).map_err(bad)?, false))
     } else {
         if camera.is_some() {
-            return Err(CliError::BadInput("--camera applies to JSONL detections only".into()));
+            return Err(CliError::BadInput(
+                "--camera applies to JSONL detections only".into(),
+            ));
         }
         let rows = mot::parse(&text, &name, MotKind::Detections).map_err(bad)?;
         Ok((mot::group_detections(&rows), true))
@@ -65,14 +71,19 @@ pub fn read_detections(path: &std::path::Path, camera: Option<&str>) -> Result<(
 }
 
 /// Builds the tracker config from a preset name and an optional TOML file.
-pub fn load_config(preset: &str, file: Option<&std::path::Path>) -> Result<TrackerConfig, CliError> {
+pub fn load_config(
+    preset: &str,
+    file: Option<&std::path::Path>,
+) -> Result<TrackerConfig, CliError> {
     let p: Preset = preset.parse().map_err(bad)?;
     let base = TrackerConfig::preset(p);
     match file {
         None => Ok(base),
         Some(f) => {
-            let text = std::fs::read_to_string(f).map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", f.display())))?;
-            TrackerConfig::from_toml_over(&text, &base).map_err(|e| CliError::BadInput(format!("{}: {e}", f.display())))
+            let text = std::fs::read_to_string(f)
+                .map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", f.display())))?;
+            TrackerConfig::from_toml_over(&text, &base)
+                .map_err(|e| CliError::BadInput(format!("{}: {e}", f.display())))
         }
     }
 }
@@ -81,7 +92,11 @@ pub fn load_config(preset: &str, file: Option<&std::path::Path>) -> Result<Track
 pub fn run(args: &TrackArgs) -> Result<(), CliError> {
     let cfg = load_config(&args.preset, args.config.as_deref())?;
     let (frames, is_mot) = read_detections(&args.det, args.camera.as_deref())?;
-    let first = if is_mot { 1 } else { frames.first().map(|f| f.frame).unwrap_or(0) };
+    let first = if is_mot {
+        1
+    } else {
+        frames.first().map(|f| f.frame).unwrap_or(0)
+    };
     let run = if args.offline {
         track_sequence_offline(&frames, first, cfg, args.fps, &OfflineConfig::default())
     } else {
@@ -89,8 +104,18 @@ pub fn run(args: &TrackArgs) -> Result<(), CliError> {
     }
     .map_err(bad)?;
     let (rows, seconds, updates) = (run.rows, run.update_seconds, run.updates);
-    std::fs::write(&args.out, mot::format_results(&rows)).map_err(|e| CliError::Failed(format!("cannot write {}: {e}", args.out.display())))?;
-    let fps = if seconds > 0.0 { updates as f64 / seconds } else { f64::INFINITY };
-    eprintln!("tracked {updates} frames in {:.1} ms of update() ({fps:.0} frames/s); wrote {} rows to {}", seconds * 1e3, rows.len(), args.out.display());
+    std::fs::write(&args.out, mot::format_results(&rows))
+        .map_err(|e| CliError::Failed(format!("cannot write {}: {e}", args.out.display())))?;
+    let fps = if seconds > 0.0 {
+        updates as f64 / seconds
+    } else {
+        f64::INFINITY
+    };
+    eprintln!(
+        "tracked {updates} frames in {:.1} ms of update() ({fps:.0} frames/s); wrote {} rows to {}",
+        seconds * 1e3,
+        rows.len(),
+        args.out.display()
+    );
     Ok(())
 }

@@ -18,7 +18,10 @@ fn synthetic() -> String {
         let conf = if f < 12 { 0.9 } else { 0.1 }; // ankles occluded from frame 12 on
         kp[15] = [x + 12.0, 296.0, conf];
         kp[16] = [x + 28.0, 298.0, conf];
-        let kps: Vec<String> = kp.iter().map(|k| format!("[{},{},{}]", k[0], k[1], k[2])).collect();
+        let kps: Vec<String> = kp
+            .iter()
+            .map(|k| format!("[{},{},{}]", k[0], k[1], k[2]))
+            .collect();
         s.push_str(&format!(
             "{{\"camera\":\"cam0\",\"frame\":{f},\"t\":{:.3},\"detections\":[{{\"bbox\":[{x},100,{},300],\"score\":0.97,\"class\":\"person\",\"keypoints\":[{}]}}]}}\n",
             f as f64 / 10.0,
@@ -31,8 +34,14 @@ fn synthetic() -> String {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let camera = args.iter().position(|a| a == "--camera").and_then(|i| args.get(i + 1)).cloned();
-    let file = args.iter().find(|a| !a.starts_with("--") && Some(*a) != camera.as_ref());
+    let camera = args
+        .iter()
+        .position(|a| a == "--camera")
+        .and_then(|i| args.get(i + 1))
+        .cloned();
+    let file = args
+        .iter()
+        .find(|a| !a.starts_with("--") && Some(*a) != camera.as_ref());
     let text = match file {
         Some(f) => std::fs::read_to_string(f)?,
         None => synthetic(),

@@ -22,7 +22,11 @@ pub struct CostMatrix {
 impl CostMatrix {
     /// A `rows × cols` matrix filled with `value`.
     pub fn filled(rows: usize, cols: usize, value: f64) -> Self {
-        CostMatrix { rows, cols, data: vec![value; rows * cols] }
+        CostMatrix {
+            rows,
+            cols,
+            data: vec![value; rows * cols],
+        }
     }
 
     /// From row-major data; `None` when the length is not `rows · cols`.
@@ -77,8 +81,16 @@ pub fn solve(cost: &CostMatrix, limit: f64) -> Assignment {
     let transpose = n > m;
     let (r, c) = if transpose { (m, n) } else { (n, m) };
     let entry = |i: usize, j: usize| -> f64 {
-        let v = if transpose { cost.get(j, i) } else { cost.get(i, j) };
-        if v.is_finite() && v < limit { v - limit } else { f64::INFINITY }
+        let v = if transpose {
+            cost.get(j, i)
+        } else {
+            cost.get(i, j)
+        };
+        if v.is_finite() && v < limit {
+            v - limit
+        } else {
+            f64::INFINITY
+        }
     };
     let row_of_col = hungarian(r, c, entry);
     let mut col_of_row = vec![usize::MAX; r];
@@ -178,7 +190,9 @@ fn hungarian(r: usize, c: usize, entry: impl Fn(usize, usize) -> f64) -> Vec<usi
             }
         }
     }
-    (1..=c).map(|j| if p[j] == 0 { usize::MAX } else { p[j] - 1 }).collect()
+    (1..=c)
+        .map(|j| if p[j] == 0 { usize::MAX } else { p[j] - 1 })
+        .collect()
 }
 
 #[cfg(test)]
@@ -218,12 +232,21 @@ mod tests {
             let m = rng.random_range(0..=5);
             let limit = rng.random_range(0.2..1.2);
             let data = (0..n * m)
-                .map(|_| if rng.random_bool(0.15) { f64::NAN } else { rng.random_range(0.0..1.0) })
+                .map(|_| {
+                    if rng.random_bool(0.15) {
+                        f64::NAN
+                    } else {
+                        rng.random_range(0.0..1.0)
+                    }
+                })
                 .collect();
             let cost = CostMatrix::from_vec(n, m, data).unwrap();
             let a = solve(&cost, limit);
             let (got, want) = (objective(&cost, limit, &a), brute(&cost, limit));
-            assert!((got - want).abs() < 1e-9, "trial {trial}: {n}x{m} got {got} want {want}");
+            assert!(
+                (got - want).abs() < 1e-9,
+                "trial {trial}: {n}x{m} got {got} want {want}"
+            );
             // Structural checks: one-to-one, only allowed pairs, leftovers complete.
             assert_eq!(a.matches.len() + a.unmatched_rows.len(), n);
             assert_eq!(a.matches.len() + a.unmatched_cols.len(), m);

@@ -210,7 +210,9 @@ impl TrackerConfig {
             if (0.0..=1.0).contains(&v) {
                 Ok(())
             } else {
-                Err(TrackingError::Config(format!("{name} = {v} must be in [0, 1]")))
+                Err(TrackingError::Config(format!(
+                    "{name} = {v} must be in [0, 1]"
+                )))
             }
         };
         unit("track_high_thresh", self.track_high_thresh)?;
@@ -225,23 +227,35 @@ impl TrackerConfig {
         unit("duplicate_iou_distance", self.duplicate_iou_distance)?;
         unit("lost_velocity_decay", self.lost_velocity_decay)?;
         if !(self.refind_height_ratio >= 1.0 && self.refind_height_ratio.is_finite()) {
-            return Err(TrackingError::Config("refind_height_ratio must be finite and ≥ 1".into()));
+            return Err(TrackingError::Config(
+                "refind_height_ratio must be finite and ≥ 1".into(),
+            ));
         }
         if self.min_hits < 1 {
             return Err(TrackingError::Config("min_hits must be ≥ 1".into()));
         }
         if self.track_low_thresh > self.track_high_thresh {
-            return Err(TrackingError::Config("track_low_thresh exceeds track_high_thresh".into()));
+            return Err(TrackingError::Config(
+                "track_low_thresh exceeds track_high_thresh".into(),
+            ));
         }
         for (name, v) in [
-            ("kalman.std_weight_position", self.kalman.std_weight_position),
-            ("kalman.std_weight_velocity", self.kalman.std_weight_velocity),
+            (
+                "kalman.std_weight_position",
+                self.kalman.std_weight_position,
+            ),
+            (
+                "kalman.std_weight_velocity",
+                self.kalman.std_weight_velocity,
+            ),
             ("lost_expand_per_frame", self.lost_expand_per_frame),
             ("lost_expand_max", self.lost_expand_max),
             ("refind_gate", self.refind_gate),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(TrackingError::Config(format!("{name} = {v} must be finite and ≥ 0")));
+                return Err(TrackingError::Config(format!(
+                    "{name} = {v} must be finite and ≥ 0"
+                )));
             }
         }
         self.foot.validate()
@@ -276,10 +290,17 @@ mod tests {
     #[test]
     fn toml_overrides_only_named_fields_and_rejects_typos() {
         let base = TrackerConfig::paper();
-        let cfg = TrackerConfig::from_toml_over("new_track_thresh = 0.5\n[kalman]\nstd_weight_velocity = 0.01\n", &base).unwrap();
+        let cfg = TrackerConfig::from_toml_over(
+            "new_track_thresh = 0.5\n[kalman]\nstd_weight_velocity = 0.01\n",
+            &base,
+        )
+        .unwrap();
         assert_eq!(cfg.new_track_thresh, 0.5);
         assert_eq!(cfg.kalman.std_weight_velocity, 0.01);
-        assert_eq!(cfg.kalman.std_weight_position, base.kalman.std_weight_position);
+        assert_eq!(
+            cfg.kalman.std_weight_position,
+            base.kalman.std_weight_position
+        );
         assert_eq!(cfg.track_high_thresh, 0.6);
         assert!(TrackerConfig::from_toml_over("new_trak_thresh = 0.5", &base).is_err());
         assert!(TrackerConfig::from_toml_over("new_track_thresh = 1.5", &base).is_err());

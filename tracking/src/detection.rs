@@ -30,12 +30,22 @@ pub struct BBox {
 impl BBox {
     /// From top-left corner and size (MOTChallenge `x, y, w, h`).
     pub fn from_tlwh(x: f64, y: f64, w: f64, h: f64) -> Self {
-        BBox { x1: x, y1: y, x2: x + w, y2: y + h }
+        BBox {
+            x1: x,
+            y1: y,
+            x2: x + w,
+            y2: y + h,
+        }
     }
 
     /// From centre and size (the Kalman state's `cx, cy, w, h`).
     pub fn from_xywh(cx: f64, cy: f64, w: f64, h: f64) -> Self {
-        BBox { x1: cx - w / 2.0, y1: cy - h / 2.0, x2: cx + w / 2.0, y2: cy + h / 2.0 }
+        BBox {
+            x1: cx - w / 2.0,
+            y1: cy - h / 2.0,
+            x2: cx + w / 2.0,
+            y2: cy + h / 2.0,
+        }
     }
 
     /// Width (may be 0, never negative for a validated box).
@@ -55,7 +65,12 @@ impl BBox {
 
     /// `[cx, cy, w, h]`.
     pub fn to_xywh(&self) -> [f64; 4] {
-        [(self.x1 + self.x2) / 2.0, (self.y1 + self.y2) / 2.0, self.width(), self.height()]
+        [
+            (self.x1 + self.x2) / 2.0,
+            (self.y1 + self.y2) / 2.0,
+            self.width(),
+            self.height(),
+        ]
     }
 
     /// `[x, y, w, h]` with `(x, y)` the top-left corner.
@@ -82,7 +97,12 @@ impl BBox {
     pub fn expanded(&self, ratio: f64) -> BBox {
         let dx = self.width() * ratio;
         let dy = self.height() * ratio;
-        BBox { x1: self.x1 - dx, y1: self.y1 - dy, x2: self.x2 + dx, y2: self.y2 + dy }
+        BBox {
+            x1: self.x1 - dx,
+            y1: self.y1 - dy,
+            x2: self.x2 + dx,
+            y2: self.y2 + dy,
+        }
     }
 }
 
@@ -107,7 +127,11 @@ pub struct Detection {
 impl Detection {
     /// A detection with only a box and a score.
     pub fn new(bbox: BBox, score: f64) -> Self {
-        Detection { bbox, score, ..Default::default() }
+        Detection {
+            bbox,
+            score,
+            ..Default::default()
+        }
     }
 
     /// The ankle midpoint when both ankles have confidence ≥ `min_conf`, with the lower of the two
@@ -116,7 +140,10 @@ impl Detection {
         let k = self.keypoints.as_ref()?;
         let (l, r) = (k[LEFT_ANKLE], k[RIGHT_ANKLE]);
         if l[2] >= min_conf && r[2] >= min_conf {
-            let p = [(l[0] as f64 + r[0] as f64) / 2.0, (l[1] as f64 + r[1] as f64) / 2.0];
+            let p = [
+                (l[0] as f64 + r[0] as f64) / 2.0,
+                (l[1] as f64 + r[1] as f64) / 2.0,
+            ];
             Some((p, l[2].min(r[2])))
         } else {
             None

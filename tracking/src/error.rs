@@ -34,7 +34,11 @@ pub enum TrackingError {
 impl TrackingError {
     /// Shorthand for a [`TrackingError::Parse`].
     pub fn parse(source_name: &str, line: usize, message: impl Into<String>) -> Self {
-        TrackingError::Parse { source_name: source_name.to_string(), line, message: message.into() }
+        TrackingError::Parse {
+            source_name: source_name.to_string(),
+            line,
+            message: message.into(),
+        }
     }
 }
 

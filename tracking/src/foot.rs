@@ -42,7 +42,13 @@ pub struct FootConfig {
 
 impl Default for FootConfig {
     fn default() -> Self {
-        FootConfig { min_ankle_conf: 0.5, ankle_std: 0.02, box_std_u: 0.05, box_std_v: 0.08, accel_std: 0.01 }
+        FootConfig {
+            min_ankle_conf: 0.5,
+            ankle_std: 0.02,
+            box_std_u: 0.05,
+            box_std_v: 0.08,
+            accel_std: 0.01,
+        }
     }
 }
 
@@ -50,11 +56,20 @@ impl FootConfig {
     /// Checks every std is finite and positive and the confidence in [0, 1].
     pub fn validate(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.min_ankle_conf) {
-            return Err(TrackingError::Config("foot.min_ankle_conf must be in [0, 1]".into()));
+            return Err(TrackingError::Config(
+                "foot.min_ankle_conf must be in [0, 1]".into(),
+            ));
         }
-        for (n, v) in [("ankle_std", self.ankle_std), ("box_std_u", self.box_std_u), ("box_std_v", self.box_std_v), ("accel_std", self.accel_std)] {
+        for (n, v) in [
+            ("ankle_std", self.ankle_std),
+            ("box_std_u", self.box_std_u),
+            ("box_std_v", self.box_std_v),
+            ("accel_std", self.accel_std),
+        ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(TrackingError::Config(format!("foot.{n} = {v} must be finite and > 0")));
+                return Err(TrackingError::Config(format!(
+                    "foot.{n} = {v} must be finite and > 0"
+                )));
             }
         }
         Ok(())
@@ -66,11 +81,19 @@ impl FootConfig {
         match det.ankle_midpoint(self.min_ankle_conf) {
             Some((p, conf)) => {
                 let s = self.ankle_std * h / (conf as f64).max(0.05);
-                (p, Matrix2::from_diagonal(&Vector2::new(s * s, s * s)), FootSource::Ankles)
+                (
+                    p,
+                    Matrix2::from_diagonal(&Vector2::new(s * s, s * s)),
+                    FootSource::Ankles,
+                )
             }
             None => {
                 let (su, sv) = (self.box_std_u * h, self.box_std_v * h);
-                (det.bbox.bottom_centre(), Matrix2::from_diagonal(&Vector2::new(su * su, sv * sv)), FootSource::BoxBottom)
+                (
+                    det.bbox.bottom_centre(),
+                    Matrix2::from_diagonal(&Vector2::new(su * su, sv * sv)),
+                    FootSource::BoxBottom,
+                )
             }
         }
     }
@@ -95,12 +118,19 @@ impl FootState {
         let vs = 0.05 * scale;
         p[(2, 2)] = vs * vs;
         p[(3, 3)] = vs * vs;
-        FootState { x: Vector4::new(z[0], z[1], 0.0, 0.0), p, source, scale }
+        FootState {
+            x: Vector4::new(z[0], z[1], 0.0, 0.0),
+            p,
+            source,
+            scale,
+        }
     }
 
     /// One frame ahead (constant velocity, random-acceleration noise).
     pub fn predict(&mut self, cfg: &FootConfig) {
-        let f = Matrix4::new(1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let f = Matrix4::new(
+            1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        );
         let q = cfg.accel_std * self.scale;
         let q2 = q * q;
         // Discrete white-noise acceleration model, dt = 1.
@@ -158,7 +188,10 @@ impl FootState {
 
     /// 2×2 covariance of [`Self::point`] in pixels², row-major.
     pub fn covariance(&self) -> [[f64; 2]; 2] {
-        [[self.p[(0, 0)], self.p[(0, 1)]], [self.p[(1, 0)], self.p[(1, 1)]]]
+        [
+            [self.p[(0, 0)], self.p[(0, 1)]],
+            [self.p[(1, 0)], self.p[(1, 1)]],
+        ]
     }
 
     /// Source of the latest measurement.

@@ -47,6 +47,9 @@ mod tests {
         assert_eq!(cov, Covariance::identity());
         // 90° rotation: (x, y) → (−y, x) for every pair.
         Affine2([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]).apply(&mut mean, &mut cov);
-        assert_eq!(mean.as_slice(), &[-17.0, 15.0, -8.0, 4.0, 0.0, 1.0, 0.0, 0.0]);
+        assert_eq!(
+            mean.as_slice(),
+            &[-17.0, 15.0, -8.0, 4.0, 0.0, 1.0, 0.0, 0.0]
+        );
     }
 }

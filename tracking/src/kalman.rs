@@ -26,7 +26,10 @@ pub struct KalmanXywh {
 
 impl Default for KalmanXywh {
     fn default() -> Self {
-        KalmanXywh { std_weight_position: 1.0 / 20.0, std_weight_velocity: 1.0 / 160.0 }
+        KalmanXywh {
+            std_weight_position: 1.0 / 20.0,
+            std_weight_velocity: 1.0 / 160.0,
+        }
     }
 }
 
@@ -38,8 +41,18 @@ impl KalmanXywh {
         mean.fixed_rows_mut::<4>(0).copy_from(z);
         let (wp, wv) = (self.std_weight_position, self.std_weight_velocity);
         let (w, h) = (z[2], z[3]);
-        let std = [2.0 * wp * w, 2.0 * wp * h, 2.0 * wp * w, 2.0 * wp * h, 10.0 * wv * w, 10.0 * wv * h, 10.0 * wv * w, 10.0 * wv * h];
-        let cov = Covariance::from_diagonal(&SVector::<f64, 8>::from_iterator(std.iter().map(|s| s * s)));
+        let std = [
+            2.0 * wp * w,
+            2.0 * wp * h,
+            2.0 * wp * w,
+            2.0 * wp * h,
+            10.0 * wv * w,
+            10.0 * wv * h,
+            10.0 * wv * w,
+            10.0 * wv * h,
+        ];
+        let cov =
+            Covariance::from_diagonal(&SVector::<f64, 8>::from_iterator(std.iter().map(|s| s * s)));
         (mean, cov)
     }
 
@@ -48,7 +61,16 @@ impl KalmanXywh {
     pub fn predict(&self, mean: &Mean, cov: &Covariance) -> (Mean, Covariance) {
         let (wp, wv) = (self.std_weight_position, self.std_weight_velocity);
         let (w, h) = (mean[2], mean[3]);
-        let q = [wp * w, wp * h, wp * w, wp * h, wv * w, wv * h, wv * w, wv * h];
+        let q = [
+            wp * w,
+            wp * h,
+            wp * w,
+            wp * h,
+            wv * w,
+            wv * h,
+            wv * w,
+            wv * h,
+        ];
         let mut m = *mean;
         for i in 0..4 {
             m[i] += mean[i + 4];
@@ -73,7 +95,12 @@ impl KalmanXywh {
 
     /// Measurement-space projection `(H x, H P Hᵀ + R)`; `R` has std `wp·size` scaled by
     /// `noise_scale` (1 for BoT-SORT; the score-aware default shrinks it for confident detections).
-    pub fn project(&self, mean: &Mean, cov: &Covariance, noise_scale: f64) -> (Measurement, SMatrix<f64, 4, 4>) {
+    pub fn project(
+        &self,
+        mean: &Mean,
+        cov: &Covariance,
+        noise_scale: f64,
+    ) -> (Measurement, SMatrix<f64, 4, 4>) {
         let wp = self.std_weight_position;
         let (w, h) = (mean[2], mean[3]);
         let r = [wp * w, wp * h, wp * w, wp * h];
@@ -86,9 +113,17 @@ impl KalmanXywh {
 
     /// The Kalman correction with measurement `z`. Falls back to the prediction when the innovation
     /// covariance is not positive definite (only possible for degenerate zero-size boxes).
-    pub fn update(&self, mean: &Mean, cov: &Covariance, z: &Measurement, noise_scale: f64) -> (Mean, Covariance) {
+    pub fn update(
+        &self,
+        mean: &Mean,
+        cov: &Covariance,
+        z: &Measurement,
+        noise_scale: f64,
+    ) -> (Mean, Covariance) {
         let (proj, s) = self.project(mean, cov, noise_scale);
-        let Some(chol) = s.cholesky() else { return (*mean, *cov) };
+        let Some(chol) = s.cholesky() else {
+            return (*mean, *cov);
+        };
         // K = P Hᵀ S⁻¹; P Hᵀ is the first four columns of P.
         let pht: SMatrix<f64, 8, 4> = cov.fixed_view::<8, 4>(0, 0).into_owned();
         let kt = chol.solve(&pht.transpose());

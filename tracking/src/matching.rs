@@ -27,7 +27,9 @@ pub fn fuse_score(cost: &mut CostMatrix, scores: &[f64]) {
 /// Cosine distance `1 − a·b / (|a||b|)`, clamped to `[0, 2]`; 1 (uninformative) when either vector
 /// is missing, zero or of a different length.
 pub fn cosine_distance(a: Option<&[f32]>, b: Option<&[f32]>) -> f64 {
-    let (Some(a), Some(b)) = (a, b) else { return 1.0 };
+    let (Some(a), Some(b)) = (a, b) else {
+        return 1.0;
+    };
     if a.len() != b.len() || a.is_empty() {
         return 1.0;
     }
@@ -57,7 +59,13 @@ pub fn embedding_distance(tracks: &[Option<&[f32]>], dets: &[Option<&[f32]>]) ->
 
 /// BoT-SORT's IoU/appearance fusion: `emb = cosine / 2`; `emb ← 1` where `emb > appearance_gate` or
 /// where the raw IoU distance exceeds `proximity_gate`; result `min(motion, emb)` element-wise.
-pub fn fuse_appearance(motion: &mut CostMatrix, raw_iou: &CostMatrix, emb: &CostMatrix, proximity_gate: f64, appearance_gate: f64) {
+pub fn fuse_appearance(
+    motion: &mut CostMatrix,
+    raw_iou: &CostMatrix,
+    emb: &CostMatrix,
+    proximity_gate: f64,
+    appearance_gate: f64,
+) {
     motion.map_in_place(|i, j, c| {
         let mut e = emb.get(i, j) / 2.0;
         if e > appearance_gate || raw_iou.get(i, j) > proximity_gate {
@@ -74,7 +82,10 @@ mod tests {
     #[test]
     fn fusion_follows_botsort_formulae() {
         let t = [BBox::from_tlwh(0.0, 0.0, 2.0, 1.0)];
-        let d = [BBox::from_tlwh(1.0, 0.0, 2.0, 1.0), BBox::from_tlwh(9.0, 9.0, 1.0, 1.0)];
+        let d = [
+            BBox::from_tlwh(1.0, 0.0, 2.0, 1.0),
+            BBox::from_tlwh(9.0, 9.0, 1.0, 1.0),
+        ];
         let raw = iou_distance(&t, &d);
         assert!((raw.get(0, 0) - 2.0 / 3.0).abs() < 1e-12);
         assert_eq!(raw.get(0, 1), 1.0);

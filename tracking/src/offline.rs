@@ -23,7 +23,11 @@ pub struct OfflineConfig {
 
 impl Default for OfflineConfig {
     fn default() -> Self {
-        OfflineConfig { max_gap: 10, min_track_frames: 5, lookahead_birth: false }
+        OfflineConfig {
+            max_gap: 10,
+            min_track_frames: 5,
+            lookahead_birth: false,
+        }
     }
 }
 
@@ -33,7 +37,11 @@ pub fn postprocess(rows: &[MotRow], cfg: &OfflineConfig) -> Vec<MotRow> {
     for r in rows {
         *len.entry(r.id).or_insert(0) += 1;
     }
-    let kept: Vec<MotRow> = rows.iter().filter(|r| len.get(&r.id).copied().unwrap_or(0) >= cfg.min_track_frames).copied().collect();
+    let kept: Vec<MotRow> = rows
+        .iter()
+        .filter(|r| len.get(&r.id).copied().unwrap_or(0) >= cfg.min_track_frames)
+        .copied()
+        .collect();
     interpolate_gaps(&kept, cfg.max_gap)
 }
 
@@ -55,7 +63,12 @@ pub fn interpolate_gaps(rows: &[MotRow], max_gap: u64) -> Vec<MotRow> {
             out.push(MotRow {
                 frame: f,
                 id: a.id,
-                bbox: BBox { x1: l(a.bbox.x1, b.bbox.x1), y1: l(a.bbox.y1, b.bbox.y1), x2: l(a.bbox.x2, b.bbox.x2), y2: l(a.bbox.y2, b.bbox.y2) },
+                bbox: BBox {
+                    x1: l(a.bbox.x1, b.bbox.x1),
+                    y1: l(a.bbox.y1, b.bbox.y1),
+                    x2: l(a.bbox.x2, b.bbox.x2),
+                    y2: l(a.bbox.y2, b.bbox.y2),
+                },
                 conf: a.conf.min(b.conf),
                 class: a.class,
             });
@@ -71,7 +84,13 @@ mod tests {
 
     #[test]
     fn fills_short_gaps_only() {
-        let r = |frame, id, x| MotRow { frame, id, bbox: BBox::from_tlwh(x, 0.0, 10.0, 10.0), conf: 1.0, class: None };
+        let r = |frame, id, x| MotRow {
+            frame,
+            id,
+            bbox: BBox::from_tlwh(x, 0.0, 10.0, 10.0),
+            conf: 1.0,
+            class: None,
+        };
         let out = interpolate_gaps(&[r(1, 1, 0.0), r(4, 1, 30.0), r(20, 1, 0.0)], 5);
         let frames: Vec<u64> = out.iter().map(|r| r.frame).collect();
         assert_eq!(frames, vec![1, 2, 3, 4, 20]);

@@ -24,7 +24,12 @@ pub struct SequenceRun {
 }
 
 /// Tracks `frames` (sorted by frame) from frame `first_frame` to the last listed one.
-pub fn track_sequence(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64) -> Result<SequenceRun> {
+pub fn track_sequence(
+    frames: &[FrameDetections],
+    first_frame: u64,
+    cfg: TrackerConfig,
+    fps: f64,
+) -> Result<SequenceRun> {
     run(frames, first_frame, cfg, fps, false)
 }
 
@@ -32,17 +37,27 @@ pub fn track_sequence(frames: &[FrameDetections], first_frame: u64, cfg: Tracker
 /// are reported too once it is confirmed; with [`OfflineConfig::lookahead_birth`] tracks are born
 /// from any first-association detection and survive only if they ever matched a detection scoring
 /// ≥ the config's `new_track_thresh`; then [`postprocess`] drops short tracks and interpolates gaps.
-pub fn track_sequence_offline(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64, off: &OfflineConfig) -> Result<SequenceRun> {
+pub fn track_sequence_offline(
+    frames: &[FrameDetections],
+    first_frame: u64,
+    cfg: TrackerConfig,
+    fps: f64,
+    off: &OfflineConfig,
+) -> Result<SequenceRun> {
     let mut r = if off.lookahead_birth {
         let strict = cfg.new_track_thresh;
-        let loose = TrackerConfig { new_track_thresh: cfg.track_high_thresh.min(strict), ..cfg };
+        let loose = TrackerConfig {
+            new_track_thresh: cfg.track_high_thresh.min(strict),
+            ..cfg
+        };
         let mut r = run(frames, first_frame, loose, fps, true)?;
         let mut best: std::collections::HashMap<i64, f64> = std::collections::HashMap::new();
         for row in &r.rows {
             let b = best.entry(row.id).or_insert(f64::NEG_INFINITY);
             *b = b.max(row.conf);
         }
-        r.rows.retain(|row| best.get(&row.id).is_some_and(|b| *b >= strict));
+        r.rows
+            .retain(|row| best.get(&row.id).is_some_and(|b| *b >= strict));
         r
     } else {
         run(frames, first_frame, cfg, fps, true)?
@@ -52,15 +67,25 @@ pub fn track_sequence_offline(frames: &[FrameDetections], first_frame: u64, cfg:
 }
 
 /// The shared loop; `with_tentative` also reports tentative tracks that later get confirmed.
-fn run(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f64, with_tentative: bool) -> Result<SequenceRun> {
+fn run(
+    frames: &[FrameDetections],
+    first_frame: u64,
+    cfg: TrackerConfig,
+    fps: f64,
+    with_tentative: bool,
+) -> Result<SequenceRun> {
     let mut tracker = Tracker::new(cfg, fps)?;
     let mut pending: Vec<MotRow> = Vec::new();
     let mut run = SequenceRun::default();
-    let Some(last) = frames.last().map(|f| f.frame) else { return Ok(run) };
+    let Some(last) = frames.last().map(|f| f.frame) else {
+        return Ok(run);
+    };
     let mut next = frames.iter().peekable();
     for frame in first_frame.min(last)..=last {
         let dets = match next.peek() {
-            Some(f) if f.frame == frame => next.next().map(|f| f.detections.as_slice()).unwrap_or(&[]),
+            Some(f) if f.frame == frame => {
+                next.next().map(|f| f.detections.as_slice()).unwrap_or(&[])
+            }
             Some(f) if f.frame < frame => {
                 // Only possible for frames before `first_frame`: skipped.
                 next.next();
@@ -72,20 +97,32 @@ fn run(frames: &[FrameDetections], first_frame: u64, cfg: TrackerConfig, fps: f6
         tracker.update(dets, None)?;
         run.update_seconds += t0.elapsed().as_secs_f64();
         run.updates += 1;
-        run.rows.extend(tracker.confirmed().map(|t| MotRow { frame, id: t.id() as i64, bbox: tracker.report_box(t), conf: t.score(), class: None }));
+        run.rows.extend(tracker.confirmed().map(|t| MotRow {
+            frame,
+            id: t.id() as i64,
+            bbox: tracker.report_box(t),
+            conf: t.score(),
+            class: None,
+        }));
         if with_tentative {
-            pending.extend(tracker.tracks().filter(|t| t.state() == Lifecycle::Tentative && t.last_frame() == frame).map(|t| MotRow {
-                frame,
-                id: t.id() as i64,
-                bbox: t.detection_bbox(),
-                conf: t.score(),
-                class: None,
-            }));
+            pending.extend(
+                tracker
+                    .tracks()
+                    .filter(|t| t.state() == Lifecycle::Tentative && t.last_frame() == frame)
+                    .map(|t| MotRow {
+                        frame,
+                        id: t.id() as i64,
+                        bbox: t.detection_bbox(),
+                        conf: t.score(),
+                        class: None,
+                    }),
+            );
         }
     }
     if with_tentative {
         let confirmed: std::collections::HashSet<i64> = run.rows.iter().map(|r| r.id).collect();
-        run.rows.extend(pending.into_iter().filter(|r| confirmed.contains(&r.id)));
+        run.rows
+            .extend(pending.into_iter().filter(|r| confirmed.contains(&r.id)));
         run.rows.sort_by_key(|r| (r.frame, r.id));
     }
     Ok(run)

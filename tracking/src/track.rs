@@ -56,13 +56,23 @@ pub(crate) fn measurement(det: &Detection) -> Measurement {
 }
 
 fn normalised(v: &[f32]) -> Option<Vec<f32>> {
-    let n = v.iter().map(|x| (*x as f64) * (*x as f64)).sum::<f64>().sqrt();
+    let n = v
+        .iter()
+        .map(|x| (*x as f64) * (*x as f64))
+        .sum::<f64>()
+        .sqrt();
     (n > 0.0 && n.is_finite()).then(|| v.iter().map(|x| (*x as f64 / n) as f32).collect())
 }
 
 impl Track {
     /// A new tentative track from a detection.
-    pub(crate) fn new(id: u64, det: &Detection, frame: u64, kf: &KalmanXywh, foot: &FootConfig) -> Self {
+    pub(crate) fn new(
+        id: u64,
+        det: &Detection,
+        frame: u64,
+        kf: &KalmanXywh,
+        foot: &FootConfig,
+    ) -> Self {
         let (mean, cov) = kf.initiate(&measurement(det));
         Track {
             id,
@@ -94,8 +104,18 @@ impl Track {
     }
 
     /// Correct with a matched detection; the track becomes (or stays) confirmed.
-    pub(crate) fn update(&mut self, det: &Detection, frame: u64, kf: &KalmanXywh, cfg: &crate::TrackerConfig) {
-        let noise = if cfg.score_aware_noise { (1.0 - det.score).clamp(0.0, 1.0) } else { 1.0 };
+    pub(crate) fn update(
+        &mut self,
+        det: &Detection,
+        frame: u64,
+        kf: &KalmanXywh,
+        cfg: &crate::TrackerConfig,
+    ) {
+        let noise = if cfg.score_aware_noise {
+            (1.0 - det.score).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         (self.mean, self.cov) = kf.update(&self.mean, &self.cov, &measurement(det), noise);
         match self.state {
             Lifecycle::Lost { .. } => {
@@ -123,7 +143,12 @@ impl Track {
             self.feature = match self.feature.take() {
                 Some(old) if old.len() == new.len() => {
                     let a = cfg.feature_ema as f32;
-                    normalised(&old.iter().zip(&new).map(|(o, n)| a * o + (1.0 - a) * n).collect::<Vec<_>>())
+                    normalised(
+                        &old.iter()
+                            .zip(&new)
+                            .map(|(o, n)| a * o + (1.0 - a) * n)
+                            .collect::<Vec<_>>(),
+                    )
                 }
                 _ => Some(new),
             };

@@ -43,10 +43,20 @@ impl Tracker {
     pub fn new(config: TrackerConfig, fps: f64) -> Result<Self> {
         config.validate()?;
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(TrackingError::Config(format!("frame rate {fps} must be > 0")));
+            return Err(TrackingError::Config(format!(
+                "frame rate {fps} must be > 0"
+            )));
         }
         let max_time_lost = config.max_time_lost(fps);
-        Ok(Tracker { config, max_time_lost, frame: 0, next_id: 1, active: vec![], lost: vec![], removed: vec![] })
+        Ok(Tracker {
+            config,
+            max_time_lost,
+            frame: 0,
+            next_id: 1,
+            active: vec![],
+            lost: vec![],
+            removed: vec![],
+        })
     }
 
     /// The configuration in use.
@@ -61,13 +71,19 @@ impl Tracker {
 
     /// Tracks reported at the latest frame: confirmed and matched in it.
     pub fn confirmed(&self) -> impl Iterator<Item = &Track> {
-        self.active.iter().filter(|t| t.state == Lifecycle::Confirmed)
+        self.active
+            .iter()
+            .filter(|t| t.state == Lifecycle::Confirmed)
     }
 
     /// The box to report for a confirmed track: its filtered state, or its latest detection when
     /// `output_detection_box` is set.
     pub fn report_box(&self, t: &Track) -> BBox {
-        if self.config.output_detection_box { t.detection_bbox() } else { t.bbox() }
+        if self.config.output_detection_box {
+            t.detection_bbox()
+        } else {
+            t.bbox()
+        }
     }
 
     /// Every track the tracker holds (tentative, confirmed, lost), plus those removed by the latest
@@ -124,7 +140,13 @@ impl Tracker {
             let tf: Vec<Option<&[f32]>> = slots.iter().map(|&s| self.track(s).feature()).collect();
             let df: Vec<Option<&[f32]>> = dets.iter().map(|d| d.embedding.as_deref()).collect();
             let emb = embedding_distance(&tf, &df);
-            fuse_appearance(&mut cost, &raw, &emb, self.config.proximity_gate, self.config.appearance_gate);
+            fuse_appearance(
+                &mut cost,
+                &raw,
+                &emb,
+                self.config.proximity_gate,
+                self.config.appearance_gate,
+            );
         }
         cost
     }
@@ -135,9 +157,14 @@ impl Tracker {
     pub fn update(&mut self, detections: &[Detection], motion: Option<&Affine2>) -> Result<()> {
         for (k, d) in detections.iter().enumerate() {
             let b = &d.bbox;
-            let finite = [b.x1, b.y1, b.x2, b.y2, d.score].iter().all(|v| v.is_finite());
+            let finite = [b.x1, b.y1, b.x2, b.y2, d.score]
+                .iter()
+                .all(|v| v.is_finite());
             if !finite || b.width() < 0.0 || b.height() < 0.0 {
-                return Err(TrackingError::Input(format!("detection {k}: non-finite or negative-size box {b:?} / score {}", d.score)));
+                return Err(TrackingError::Input(format!(
+                    "detection {k}: non-finite or negative-size box {b:?} / score {}",
+                    d.score
+                )));
             }
             if !(0.0..=1.0).contains(&d.score) {
                 return Err(TrackingError::Input(format!(
@@ -155,7 +182,11 @@ impl Tracker {
         // 1. Split detections by score: high for the first association, (low, high) for the second.
         //    Zero-size boxes are dropped (as ultralytics does: they carry no position information).
         let valid = |d: &&Detection| d.bbox.width() > 0.0 && d.bbox.height() > 0.0;
-        let high: Vec<&Detection> = detections.iter().filter(valid).filter(|d| d.score >= cfg.track_high_thresh).collect();
+        let high: Vec<&Detection> = detections
+            .iter()
+            .filter(valid)
+            .filter(|d| d.score >= cfg.track_high_thresh)
+            .collect();
         let second: Vec<&Detection> = detections
             .iter()
             .filter(valid)
@@ -167,15 +198,21 @@ impl Tracker {
         let mut pool: Vec<Slot> = Vec::with_capacity(self.active.len() + self.lost.len());
         let mut unconfirmed: Vec<Slot> = Vec::new();
         for (i, t) in self.active.iter().enumerate() {
-            if t.state == Lifecycle::Tentative { unconfirmed.push(Slot::Active(i)) } else { pool.push(Slot::Active(i)) }
+            if t.state == Lifecycle::Tentative {
+                unconfirmed.push(Slot::Active(i))
+            } else {
+                pool.push(Slot::Active(i))
+            }
         }
         pool.extend((0..self.lost.len()).map(Slot::Lost));
         for &s in &pool {
-            self.track_mut(s).predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
+            self.track_mut(s)
+                .predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
         }
         if cfg.predict_tentative {
             for &s in &unconfirmed {
-                self.track_mut(s).predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
+                self.track_mut(s)
+                    .predict(&kf, &cfg.foot, cfg.lost_velocity_decay);
             }
         }
         if let Some(m) = motion {
@@ -199,13 +236,18 @@ impl Tracker {
         }
 
         // 4. Second association: still-unmatched confirmed tracks × low-score detections, IoU only.
-        let remaining: Vec<Slot> =
-            first.unmatched_rows.iter().map(|&i| pool[i]).filter(|&s| matches!(s, Slot::Active(_))).collect();
+        let remaining: Vec<Slot> = first
+            .unmatched_rows
+            .iter()
+            .map(|&i| pool[i])
+            .filter(|&s| matches!(s, Slot::Active(_)))
+            .collect();
         let boxes: Vec<BBox> = remaining.iter().map(|&s| self.track(s).bbox()).collect();
         let dboxes: Vec<BBox> = second.iter().map(|d| d.bbox).collect();
         let second_match = solve(&iou_distance(&boxes, &dboxes), cfg.second_match_thresh);
         for &(i, j) in &second_match.matches {
-            self.track_mut(remaining[i]).update(second[j], frame, &kf, &cfg);
+            self.track_mut(remaining[i])
+                .update(second[j], frame, &kf, &cfg);
         }
         for &i in &second_match.unmatched_rows {
             self.track_mut(remaining[i]).state = Lifecycle::Lost { since_frame: frame };
@@ -216,7 +258,8 @@ impl Tracker {
         let cost = self.costs(&unconfirmed, &left);
         let third = solve(&cost, cfg.unconfirmed_match_thresh);
         for &(i, j) in &third.matches {
-            self.track_mut(unconfirmed[i]).update(left[j], frame, &kf, &cfg);
+            self.track_mut(unconfirmed[i])
+                .update(left[j], frame, &kf, &cfg);
         }
         for &i in &third.unmatched_rows {
             self.track_mut(unconfirmed[i]).state = Lifecycle::Removed;
@@ -224,7 +267,8 @@ impl Tracker {
 
         // 6. Re-find (ours, off in the paper preset): lost tracks × detections still unmatched, gated
         //    by the foot point's Mahalanobis distance, before those detections may start new tracks.
-        let mut unmatched: Vec<&Detection> = third.unmatched_cols.iter().map(|&j| left[j]).collect();
+        let mut unmatched: Vec<&Detection> =
+            third.unmatched_cols.iter().map(|&j| left[j]).collect();
         if cfg.refind_gate > 0.0 && !unmatched.is_empty() {
             unmatched = self.refind(unmatched, frame, &mut refound);
         }
@@ -248,7 +292,9 @@ impl Tracker {
         //    the lost list only one frame later, so a track stays matchable for `max_time_lost + 1`
         //    frames; we keep that behaviour to stay comparable.
         for t in &mut self.lost {
-            if matches!(t.state, Lifecycle::Lost { .. }) && frame - t.last_frame > self.max_time_lost + 1 {
+            if matches!(t.state, Lifecycle::Lost { .. })
+                && frame - t.last_frame > self.max_time_lost + 1
+            {
                 t.state = Lifecycle::Removed;
             }
         }
@@ -287,12 +333,21 @@ impl Tracker {
 
     /// The re-find stage: assigns lost tracks to leftover detections by foot-point Mahalanobis
     /// distance (cost `d² / gate`, limit 1) and returns the detections nobody took.
-    fn refind<'d>(&mut self, dets: Vec<&'d Detection>, frame: u64, refound: &mut Vec<usize>) -> Vec<&'d Detection> {
+    fn refind<'d>(
+        &mut self,
+        dets: Vec<&'d Detection>,
+        frame: u64,
+        refound: &mut Vec<usize>,
+    ) -> Vec<&'d Detection> {
         let cfg = self.config.clone();
         let slots: Vec<Slot> = (0..self.active.len())
             .filter(|&i| matches!(self.active[i].state, Lifecycle::Lost { .. }))
             .map(Slot::Active)
-            .chain((0..self.lost.len()).filter(|&k| matches!(self.lost[k].state, Lifecycle::Lost { .. })).map(Slot::Lost))
+            .chain(
+                (0..self.lost.len())
+                    .filter(|&k| matches!(self.lost[k].state, Lifecycle::Lost { .. }))
+                    .map(Slot::Lost),
+            )
             .collect();
         if slots.is_empty() {
             return dets;
@@ -342,10 +397,14 @@ impl Tracker {
             }
         }
         let mut keep = drop_a.iter().map(|x| !x);
-        let (kept, gone): (Vec<Track>, Vec<Track>) = std::mem::take(&mut self.active).into_iter().partition(|_| keep.next().unwrap_or(true));
+        let (kept, gone): (Vec<Track>, Vec<Track>) = std::mem::take(&mut self.active)
+            .into_iter()
+            .partition(|_| keep.next().unwrap_or(true));
         self.active = kept;
         let mut keep = drop_b.iter().map(|x| !x);
-        let (kept_l, gone_l): (Vec<Track>, Vec<Track>) = std::mem::take(&mut self.lost).into_iter().partition(|_| keep.next().unwrap_or(true));
+        let (kept_l, gone_l): (Vec<Track>, Vec<Track>) = std::mem::take(&mut self.lost)
+            .into_iter()
+            .partition(|_| keep.next().unwrap_or(true));
         self.lost = kept_l;
         for mut t in gone.into_iter().chain(gone_l) {
             t.state = Lifecycle::Removed;

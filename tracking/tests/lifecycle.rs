@@ -23,12 +23,17 @@ fn tentative_confirmed_lost_refound_removed() {
     tr.update(&[], None).unwrap();
     tr.update(&[det(100.0, 0.9)], None).unwrap();
     assert_eq!(states(&tr), vec![(1, Lifecycle::Tentative)]);
-    assert_eq!(tr.confirmed().count(), 0, "tentative tracks are not reported");
+    assert_eq!(
+        tr.confirmed().count(),
+        0,
+        "tentative tracks are not reported"
+    );
     tr.update(&[det(102.0, 0.9)], None).unwrap();
     assert_eq!(states(&tr), vec![(1, Lifecycle::Confirmed)]);
     assert_eq!(tr.confirmed().count(), 1);
     for k in 0..5 {
-        tr.update(&[det(104.0 + 2.0 * k as f64, 0.9)], None).unwrap();
+        tr.update(&[det(104.0 + 2.0 * k as f64, 0.9)], None)
+            .unwrap();
     }
     // Missed: lost since frame 9.
     tr.update(&[], None).unwrap();
@@ -51,15 +56,23 @@ fn tentative_confirmed_lost_refound_removed() {
     }
     assert_eq!(removed_at, Some(last + 32));
     tr.update(&[], None).unwrap();
-    assert!(states(&tr).is_empty(), "removed tracks are dropped after one update");
+    assert!(
+        states(&tr).is_empty(),
+        "removed tracks are dropped after one update"
+    );
 }
 
 #[test]
 fn unmatched_tentative_track_dies_and_low_scores_do_not_start_tracks() {
     let mut tr = Tracker::new(TrackerConfig::paper(), 30.0).unwrap();
     tr.update(&[], None).unwrap();
-    tr.update(&[det(100.0, 0.9), det(400.0, 0.65)], None).unwrap();
-    assert_eq!(states(&tr), vec![(1, Lifecycle::Tentative)], "0.65 < new_track_thresh 0.7");
+    tr.update(&[det(100.0, 0.9), det(400.0, 0.65)], None)
+        .unwrap();
+    assert_eq!(
+        states(&tr),
+        vec![(1, Lifecycle::Tentative)],
+        "0.65 < new_track_thresh 0.7"
+    );
     tr.update(&[], None).unwrap();
     assert_eq!(states(&tr), vec![(1, Lifecycle::Removed)]);
 }
@@ -89,10 +102,16 @@ fn camera_motion_compensation_keeps_identity_under_a_large_pan() {
     let pan = Affine2([[1.0, 0.0, -60.0], [0.0, 1.0, 0.0]]);
     for k in 0..6 {
         let d = [det(500.0 - 60.0 * k as f64, 0.95)];
-        with.update(&d, if k == 0 { None } else { Some(&pan) }).unwrap();
+        with.update(&d, if k == 0 { None } else { Some(&pan) })
+            .unwrap();
         without.update(&d, None).unwrap();
     }
-    let ids = |t: &Tracker| t.tracks().filter(|t| t.state() != Lifecycle::Removed).map(|t| t.id()).collect::<Vec<_>>();
+    let ids = |t: &Tracker| {
+        t.tracks()
+            .filter(|t| t.state() != Lifecycle::Removed)
+            .map(|t| t.id())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(ids(&with), vec![1]);
     assert!(without.tracks().count() > 1);
 }
@@ -110,7 +129,10 @@ fn foot_point_uses_ankles_and_is_exposed_with_covariance() {
     }
     let t = tr.confirmed().next().expect("confirmed");
     let [u, v] = t.foot_point();
-    assert!((u - 120.0).abs() < 1e-6 && (v - 192.0).abs() < 1e-6, "{u} {v}");
+    assert!(
+        (u - 120.0).abs() < 1e-6 && (v - 192.0).abs() < 1e-6,
+        "{u} {v}"
+    );
     assert_eq!(t.foot_source(), FootSource::Ankles);
     let c = t.foot_covariance();
     assert!(c[0][0] > 0.0 && c[1][1] > 0.0 && (c[0][1] - c[1][0]).abs() < 1e-12);
@@ -124,11 +146,30 @@ fn foot_point_uses_ankles_and_is_exposed_with_covariance() {
 #[test]
 fn bad_detections_are_errors_not_panics() {
     let mut tr = Tracker::new(TrackerConfig::default(), 30.0).unwrap();
-    let nan = Detection::new(BBox { x1: f64::NAN, y1: 0.0, x2: 1.0, y2: 1.0 }, 0.9);
+    let nan = Detection::new(
+        BBox {
+            x1: f64::NAN,
+            y1: 0.0,
+            x2: 1.0,
+            y2: 1.0,
+        },
+        0.9,
+    );
     assert!(tr.update(&[nan], None).is_err());
-    let neg = Detection::new(BBox { x1: 5.0, y1: 0.0, x2: 1.0, y2: 1.0 }, 0.9);
+    let neg = Detection::new(
+        BBox {
+            x1: 5.0,
+            y1: 0.0,
+            x2: 1.0,
+            y2: 1.0,
+        },
+        0.9,
+    );
     assert!(tr.update(&[neg], None).is_err());
-    assert!(tr.update(&[det(0.0, 3.5)], None).is_err(), "scores must be probabilities");
+    assert!(
+        tr.update(&[det(0.0, 3.5)], None).is_err(),
+        "scores must be probabilities"
+    );
     assert_eq!(tr.frame(), 0, "a rejected frame changes nothing");
     assert!(Tracker::new(TrackerConfig::default(), 0.0).is_err());
 }
@@ -145,12 +186,30 @@ fn appearance_keeps_identity_when_two_people_cross() {
     };
     for k in 0..5 {
         let off = k as f64;
-        tr.update(&[person(100.0 + off, [1.0, 0.0]), person(120.0 - off, [0.0, 1.0])], None).unwrap();
+        tr.update(
+            &[
+                person(100.0 + off, [1.0, 0.0]),
+                person(120.0 - off, [0.0, 1.0]),
+            ],
+            None,
+        )
+        .unwrap();
     }
-    let before: Vec<(u64, f64)> = tr.confirmed().map(|t| (t.id(), t.feature().unwrap()[0] as f64)).collect();
-    tr.update(&[person(116.0, [1.0, 0.0]), person(104.0, [0.0, 1.0])], None).unwrap();
+    let before: Vec<(u64, f64)> = tr
+        .confirmed()
+        .map(|t| (t.id(), t.feature().unwrap()[0] as f64))
+        .collect();
+    tr.update(
+        &[person(116.0, [1.0, 0.0]), person(104.0, [0.0, 1.0])],
+        None,
+    )
+    .unwrap();
     for t in tr.confirmed() {
         let was = before.iter().find(|b| b.0 == t.id()).expect("same ids");
-        assert!((t.feature().unwrap()[0] as f64 - was.1).abs() < 0.2, "track {} changed person", t.id());
+        assert!(
+            (t.feature().unwrap()[0] as f64 - was.1).abs() < 0.2,
+            "track {} changed person",
+            t.id()
+        );
     }
 }

@@ -43,7 +43,10 @@ fn convert(d: JsonDetection, name: &str, line: usize, k: usize) -> Result<Detect
         return Err(bad(format!("bbox {:?} is not finite", d.bbox)));
     }
     if x2 < x1 || y2 < y1 {
-        return Err(bad(format!("bbox {:?} has negative size (want [x1,y1,x2,y2])", d.bbox)));
+        return Err(bad(format!(
+            "bbox {:?} has negative size (want [x1,y1,x2,y2])",
+            d.bbox
+        )));
     }
     if !d.score.is_finite() {
         return Err(bad("score is not finite".into()));
@@ -51,19 +54,28 @@ fn convert(d: JsonDetection, name: &str, line: usize, k: usize) -> Result<Detect
     let keypoints = match d.keypoints {
         None => None,
         Some(v) => {
-            let arr: [Keypoint; COCO17_KEYPOINTS] = v
-                .try_into()
-                .map_err(|v: Vec<Keypoint>| bad(format!("{} keypoints, COCO-17 needs 17", v.len())))?;
+            let arr: [Keypoint; COCO17_KEYPOINTS] = v.try_into().map_err(|v: Vec<Keypoint>| {
+                bad(format!("{} keypoints, COCO-17 needs 17", v.len()))
+            })?;
             if !arr.iter().flatten().all(|x| x.is_finite()) {
                 return Err(bad("keypoints are not finite".into()));
             }
             Some(Box::new(arr))
         }
     };
-    if d.embedding.as_ref().is_some_and(|e| !e.iter().all(|x| x.is_finite())) {
+    if d.embedding
+        .as_ref()
+        .is_some_and(|e| !e.iter().all(|x| x.is_finite()))
+    {
         return Err(bad("embedding is not finite".into()));
     }
-    Ok(Detection { bbox: BBox { x1, y1, x2, y2 }, score: d.score, class: d.class, keypoints, embedding: d.embedding })
+    Ok(Detection {
+        bbox: BBox { x1, y1, x2, y2 },
+        score: d.score,
+        class: d.class,
+        keypoints,
+        embedding: d.embedding,
+    })
 }
 
 /// Parses the JSONL text and returns the frames of `camera` (or of the only camera in the file).
@@ -75,7 +87,8 @@ pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDe
         if raw.trim().is_empty() {
             continue;
         }
-        let l: Line = serde_json::from_str(raw).map_err(|e| TrackingError::parse(name, line, e.to_string()))?;
+        let l: Line = serde_json::from_str(raw)
+            .map_err(|e| TrackingError::parse(name, line, e.to_string()))?;
         if camera.is_some_and(|c| c != l.camera) {
             if !cameras.contains(&l.camera) {
                 cameras.push(l.camera);
@@ -88,13 +101,28 @@ pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDe
         if l.t.is_some_and(|t| !t.is_finite()) {
             return Err(TrackingError::parse(name, line, "t is not finite"));
         }
-        let dets = l.detections.into_iter().enumerate().map(|(k, d)| convert(d, name, line, k)).collect::<Result<Vec<_>>>()?;
-        frames.push((l.camera, FrameDetections { frame: l.frame, t: l.t, detections: dets }));
+        let dets = l
+            .detections
+            .into_iter()
+            .enumerate()
+            .map(|(k, d)| convert(d, name, line, k))
+            .collect::<Result<Vec<_>>>()?;
+        frames.push((
+            l.camera,
+            FrameDetections {
+                frame: l.frame,
+                t: l.t,
+                detections: dets,
+            },
+        ));
     }
     let chosen = match camera {
         Some(c) => {
             if !cameras.iter().any(|x| x == c) {
-                return Err(TrackingError::Input(format!("{name}: no detections for camera {c:?} (cameras: {})", cameras.join(", "))));
+                return Err(TrackingError::Input(format!(
+                    "{name}: no detections for camera {c:?} (cameras: {})",
+                    cameras.join(", ")
+                )));
             }
             c.to_string()
         }
@@ -102,14 +130,24 @@ pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDe
             [] => String::new(),
             [one] => one.clone(),
             many => {
-                return Err(TrackingError::Input(format!("{name} holds several cameras ({}); pick one with --camera", many.join(", "))));
+                return Err(TrackingError::Input(format!(
+                    "{name} holds several cameras ({}); pick one with --camera",
+                    many.join(", ")
+                )));
             }
         },
     };
-    let mut out: Vec<FrameDetections> = frames.into_iter().filter(|(c, _)| *c == chosen).map(|(_, f)| f).collect();
+    let mut out: Vec<FrameDetections> = frames
+        .into_iter()
+        .filter(|(c, _)| *c == chosen)
+        .map(|(_, f)| f)
+        .collect();
     out.sort_by_key(|f| f.frame);
     if let Some(w) = out.windows(2).find(|w| w[0].frame == w[1].frame) {
-        return Err(TrackingError::Input(format!("{name}: frame {} appears twice for camera {chosen:?}", w[0].frame)));
+        return Err(TrackingError::Input(format!(
+            "{name}: frame {} appears twice for camera {chosen:?}",
+            w[0].frame
+        )));
     }
     Ok(out)
 }
@@ -123,15 +161,35 @@ mod tests {
         let text = r#"{"camera":"a","frame":2,"t":0.2,"detections":[{"bbox":[0,0,10,20],"score":0.9,"class":"person"}]}
 {"camera":"b","frame":1,"detections":[]}
 {"camera":"a","frame":1,"t":0.1,"detections":[]}"#;
-        assert!(parse(text, "d", None).unwrap_err().to_string().contains("pick one with --camera"));
+        assert!(
+            parse(text, "d", None)
+                .unwrap_err()
+                .to_string()
+                .contains("pick one with --camera")
+        );
         let a = parse(text, "d", Some("a")).unwrap();
         assert_eq!(a.iter().map(|f| f.frame).collect::<Vec<_>>(), vec![1, 2]);
         assert_eq!(a[1].detections[0].bbox.y2, 20.0);
         assert!(parse(text, "d", Some("z")).is_err());
         let bad = r#"{"camera":"a","frame":1,"detections":[{"bbox":[10,0,0,20],"score":0.9}]}"#;
-        assert!(parse(bad, "d", None).unwrap_err().to_string().contains("negative size"));
+        assert!(
+            parse(bad, "d", None)
+                .unwrap_err()
+                .to_string()
+                .contains("negative size")
+        );
         let bad = r#"{"camera":"a","frame":1,"detections":[{"bbox":[0,0,1,1],"score":0.9,"keypoints":[[1,2,0.5]]}]}"#;
-        assert!(parse(bad, "d", None).unwrap_err().to_string().contains("COCO-17 needs 17"));
-        assert!(parse("{\"camera\":1}", "d", None).unwrap_err().to_string().starts_with("d:1:"));
+        assert!(
+            parse(bad, "d", None)
+                .unwrap_err()
+                .to_string()
+                .contains("COCO-17 needs 17")
+        );
+        assert!(
+            parse("{\"camera\":1}", "d", None)
+                .unwrap_err()
+                .to_string()
+                .starts_with("d:1:")
+        );
     }
 }

@@ -26,7 +26,10 @@ pub(crate) fn distances(fr: &Frame, iou_threshold: f64) -> CostMatrix {
 
 /// Counts matches, switches, FP, FN, matched distance and MT/PT/ML.
 pub(crate) fn clear_mot(frames: &[Frame], iou_threshold: f64) -> MotSummary {
-    let mut s = MotSummary { num_frames: frames.len() as u64, ..Default::default() };
+    let mut s = MotSummary {
+        num_frames: frames.len() as u64,
+        ..Default::default()
+    };
     let mut last: HashMap<i64, i64> = HashMap::new(); // gt id → hyp id of its latest match
     let mut seen: HashMap<i64, (u64, u64)> = HashMap::new(); // gt id → (frames present, frames matched)
     for fr in frames {
@@ -38,7 +41,14 @@ pub(crate) fn clear_mot(frames: &[Frame], iou_threshold: f64) -> MotSummary {
         // 1. Re-establish previous correspondences that are still valid.
         for (i, (o, _)) in fr.gt.iter().enumerate() {
             let Some(&h) = last.get(o) else { continue };
-            let Some(j) = fr.hyp.iter().enumerate().position(|(j, (hid, _))| !hyp_done[j] && *hid == h) else { continue };
+            let Some(j) = fr
+                .hyp
+                .iter()
+                .enumerate()
+                .position(|(j, (hid, _))| !hyp_done[j] && *hid == h)
+            else {
+                continue;
+            };
             let dist = d.get(i, j);
             if dist.is_finite() {
                 gt_done[i] = true;
@@ -48,7 +58,13 @@ pub(crate) fn clear_mot(frames: &[Frame], iou_threshold: f64) -> MotSummary {
             }
         }
         // 2. Assign the rest: most pairs first, then least total distance.
-        d.map_in_place(|i, j, v| if gt_done[i] || hyp_done[j] { f64::NAN } else { v });
+        d.map_in_place(|i, j, v| {
+            if gt_done[i] || hyp_done[j] {
+                f64::NAN
+            } else {
+                v
+            }
+        });
         let a = solve(&d, CARDINALITY_FIRST);
         for &(i, j) in &a.matches {
             let (o, h) = (fr.gt[i].0, fr.hyp[j].0);

@@ -43,7 +43,13 @@ pub struct HotaSummary {
 }
 
 impl HotaSummary {
-    fn from_parts(tp: Vec<u64>, fn_: Vec<u64>, fp: Vec<u64>, assa_alpha: Vec<f64>, loca_alpha: Vec<f64>) -> Self {
+    fn from_parts(
+        tp: Vec<u64>,
+        fn_: Vec<u64>,
+        fp: Vec<u64>,
+        assa_alpha: Vec<f64>,
+        loca_alpha: Vec<f64>,
+    ) -> Self {
         let mut h = 0.0;
         let mut d = 0.0;
         for a in 0..NA {
@@ -101,7 +107,12 @@ pub(crate) fn hota(frames: &[Frame]) -> HotaSummary {
     let mut tmap = HashMap::new();
     let ids: Vec<(Vec<usize>, Vec<usize>)> = frames
         .iter()
-        .map(|f| (f.gt.iter().map(|g| index(&mut gmap, g.0)).collect(), f.hyp.iter().map(|h| index(&mut tmap, h.0)).collect()))
+        .map(|f| {
+            (
+                f.gt.iter().map(|g| index(&mut gmap, g.0)).collect(),
+                f.hyp.iter().map(|h| index(&mut tmap, h.0)).collect(),
+            )
+        })
         .collect();
     let (ng, nt) = (gmap.len(), tmap.len());
     let sims: Vec<CostMatrix> = frames
@@ -121,8 +132,12 @@ pub(crate) fn hota(frames: &[Frame]) -> HotaSummary {
     let mut gcount = vec![0.0f64; ng];
     let mut tcount = vec![0.0f64; nt];
     for (s, (gi, ti)) in sims.iter().zip(&ids) {
-        let row: Vec<f64> = (0..s.rows()).map(|i| (0..s.cols()).map(|j| s.get(i, j)).sum()).collect();
-        let col: Vec<f64> = (0..s.cols()).map(|j| (0..s.rows()).map(|i| s.get(i, j)).sum()).collect();
+        let row: Vec<f64> = (0..s.rows())
+            .map(|i| (0..s.cols()).map(|j| s.get(i, j)).sum())
+            .collect();
+        let col: Vec<f64> = (0..s.cols())
+            .map(|j| (0..s.rows()).map(|i| s.get(i, j)).sum())
+            .collect();
         for i in 0..s.rows() {
             for j in 0..s.cols() {
                 let denom = row[i] + col[j] - s.get(i, j);
@@ -150,7 +165,12 @@ pub(crate) fn hota(frames: &[Frame]) -> HotaSummary {
         cost.map_in_place(|i, j, _| -(align[gi[i] * nt + ti[j]] * s.get(i, j)));
         let m = solve(&cost, 0.0);
         for a in 0..NA {
-            let matched: Vec<(usize, usize)> = m.matches.iter().copied().filter(|&(i, j)| s.get(i, j) >= alpha(a) - EPS).collect();
+            let matched: Vec<(usize, usize)> = m
+                .matches
+                .iter()
+                .copied()
+                .filter(|&(i, j)| s.get(i, j) >= alpha(a) - EPS)
+                .collect();
             let k = matched.len() as u64;
             tp[a] += k;
             fn_[a] += gi.len() as u64 - k;

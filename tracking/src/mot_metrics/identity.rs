@@ -36,5 +36,8 @@ pub(crate) fn idtp(frames: &[Frame], iou_threshold: f64) -> u64 {
         cost.set(i, j, -(n as f64));
     }
     let a = solve(&cost, 0.0);
-    a.matches.iter().map(|&(i, j)| pairs.get(&(i, j)).copied().unwrap_or(0)).sum()
+    a.matches
+        .iter()
+        .map(|&(i, j)| pairs.get(&(i, j)).copied().unwrap_or(0))
+        .sum()
 }

@@ -34,7 +34,10 @@ pub struct EvalConfig {
 
 impl Default for EvalConfig {
     fn default() -> Self {
-        EvalConfig { iou_threshold: 0.5, min_gt_confidence: 1.0 }
+        EvalConfig {
+            iou_threshold: 0.5,
+            min_gt_confidence: 1.0,
+        }
     }
 }
 
@@ -85,11 +88,23 @@ impl MotSummary {
     fn finish(&mut self) {
         let n = self.num_objects as f64;
         let det = (self.num_matches + self.num_switches) as f64;
-        self.mota = if n > 0.0 { 1.0 - (self.num_misses + self.num_false_positives + self.num_switches) as f64 / n } else { f64::NAN };
-        self.motp = if det > 0.0 { self.sum_distance / det } else { f64::NAN };
+        self.mota = if n > 0.0 {
+            1.0 - (self.num_misses + self.num_false_positives + self.num_switches) as f64 / n
+        } else {
+            f64::NAN
+        };
+        self.motp = if det > 0.0 {
+            self.sum_distance / det
+        } else {
+            f64::NAN
+        };
         let p = self.num_predictions as f64;
         let t = self.idtp as f64;
-        self.idf1 = if n + p > 0.0 { 2.0 * t / (n + p) } else { f64::NAN };
+        self.idf1 = if n + p > 0.0 {
+            2.0 * t / (n + p)
+        } else {
+            f64::NAN
+        };
         self.idp = if p > 0.0 { t / p } else { f64::NAN };
         self.idr = if n > 0.0 { t / n } else { f64::NAN };
     }
@@ -140,7 +155,10 @@ pub(crate) fn frames(gt: &[MotRow], res: &[MotRow], cfg: &EvalConfig) -> Vec<Fra
             (None, Some(b)) => b.frame,
             (None, None) => break,
         };
-        let mut fr = Frame { gt: vec![], hyp: vec![] };
+        let mut fr = Frame {
+            gt: vec![],
+            hyp: vec![],
+        };
         while i < gt.len() && gt[i].frame == f {
             if gt[i].conf >= cfg.min_gt_confidence {
                 fr.gt.push((gt[i].id, gt[i].bbox));

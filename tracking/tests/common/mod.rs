@@ -13,11 +13,16 @@ pub fn workspace_root() -> PathBuf {
 
 /// `$SITETWIN_SHARED_DATA`, else `<workspace>/../shared/data`; `None` (with a printed notice) when absent.
 pub fn shared_data() -> Option<PathBuf> {
-    let d = std::env::var("SITETWIN_SHARED_DATA").map(PathBuf::from).unwrap_or_else(|_| workspace_root().join("../shared/data"));
+    let d = std::env::var("SITETWIN_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| workspace_root().join("../shared/data"));
     if d.join("mot15").is_dir() {
         Some(d)
     } else {
-        eprintln!("SKIP: no MOT15 data at {} (set SITETWIN_SHARED_DATA)", d.display());
+        eprintln!(
+            "SKIP: no MOT15 data at {} (set SITETWIN_SHARED_DATA)",
+            d.display()
+        );
         None
     }
 }
@@ -47,9 +52,16 @@ pub fn mot15(root: &std::path::Path) -> Vec<Seq> {
             let dir = base.join(&name);
             let read = |f: &str| std::fs::read_to_string(dir.join(f)).expect("read sequence file");
             let info = mot::parse_seqinfo(&read("seqinfo.ini"), "seqinfo.ini").expect("seqinfo");
-            let det = mot::parse(&read("det.txt"), "det.txt", MotKind::Detections).expect("det.txt");
+            let det =
+                mot::parse(&read("det.txt"), "det.txt", MotKind::Detections).expect("det.txt");
             let gt = mot::parse(&read("gt.txt"), "gt.txt", MotKind::GroundTruth).expect("gt.txt");
-            Seq { name, dir, fps: info.frame_rate, frames: mot::group_detections(&det), gt }
+            Seq {
+                name,
+                dir,
+                fps: info.frame_rate,
+                frames: mot::group_detections(&det),
+                gt,
+            }
         })
         .collect()
 }
