@@ -13,6 +13,8 @@ use super::{Format, IoError};
 use crate::cloud::{Bounds, PointCloud};
 
 const CHUNK: usize = 1 << 16;
+/// Points per write: several LAZ chunks, so `laz-parallel` can compress them concurrently.
+const WRITE_CHUNK: usize = 1 << 18;
 
 /// Converts `src` (any readable format) to LAZ at `dst`: LAS 1.4 point format 6, or 7 when the
 /// source has colour; the source's CRS kept; quantisation 0.001 unless a LAS/LAZ source's own scale
@@ -40,7 +42,7 @@ pub fn convert_to_laz(src: &Path, dst: &Path, progress: &mut dyn FnMut(u64, u64)
         let mut sink = LasSink::create(&partial, info.attributes.rgb, scale, offset, info.crs.as_ref(), true)?;
         let mut source = open_source(src)?;
         let mut chunk = PointCloud::default();
-        while source.read_chunk(&mut chunk, CHUNK)? > 0 {
+        while source.read_chunk(&mut chunk, WRITE_CHUNK)? > 0 {
             sink.write(&chunk)?;
             progress(info.bytes_total + source.bytes_done().min(info.bytes_total), total);
         }

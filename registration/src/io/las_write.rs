@@ -94,7 +94,8 @@ impl LasSink {
     }
 
     pub(crate) fn write(&mut self, cloud: &PointCloud) -> Result<(), IoError> {
-        const SLAB: usize = 1 << 16;
+        // Several LAZ chunks (50,000 points) per slab, so `laz-parallel` compresses them on all cores.
+        const SLAB: usize = 1 << 18;
         for start in (0..cloud.len()).step_by(SLAB) {
             let end = (start + SLAB).min(cloud.len());
             self.bytes.clear();
