@@ -4,12 +4,18 @@
 # and per-stage time ratios. Not part of CI (it installs Open3D and takes minutes).
 #
 #   scripts/reg_compare.sh [--quick]      (--quick skips the 0.1 m-voxel SERC run)
+#   SITETWIN_BIN=/path/to/sitetwin scripts/reg_compare.sh   (use a prebuilt binary)
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 "$here/reg_venv.sh"
 "$here/.venv-o3d/bin/python" -c "import laspy, lazrs" 2>/dev/null || "$here/.venv-o3d/bin/pip" install -q "laspy[lazrs]" >&2
-target_dir="${CARGO_TARGET_DIR:-$root/target}"
-(cd "$root" && cargo build --release --bin sitetwin >&2)
+# SITETWIN_BIN=path skips the build (e.g. a binary built from another checkout).
+bin="${SITETWIN_BIN:-}"
+if [ -z "$bin" ]; then
+  target_dir="${CARGO_TARGET_DIR:-$root/target}"
+  (cd "$root" && cargo build --release --bin sitetwin >&2)
+  bin="$target_dir/release/sitetwin"
+fi
 data="${SITETWIN_SHARED_DATA:-$root/../shared/data}"
-exec "$here/.venv-o3d/bin/python" "$here/reg_compare.py" --bin "$target_dir/release/sitetwin" --data "$data" "$@"
+exec "$here/.venv-o3d/bin/python" "$here/reg_compare.py" --bin "$bin" --data "$data" "$@"

@@ -62,6 +62,9 @@ fn reg_err(e: RegistrationError) -> CliError {
 
 /// Reads a cloud file with a one-line error.
 pub fn read_cloud(path: &Path) -> Result<(PointCloud, CloudSummary), CliError> {
+    if !path.is_file() {
+        return Err(CliError::BadInput(format!("{}: no such file", path.display())));
+    }
     read_file(path).map_err(|e| io_err(path, e))
 }
 

@@ -123,6 +123,14 @@ impl Crs {
         Ok(Crs { kind, vertical, name })
     }
 
+    /// The CRS a file declares, as the readers report it ([`crate::io::CrsInfo`]).
+    pub fn from_info(info: &crate::io::CrsInfo) -> Result<Crs> {
+        match info {
+            crate::io::CrsInfo::Epsg(code) => Crs::from_epsg(*code),
+            crate::io::CrsInfo::Wkt(wkt) => Crs::from_wkt(wkt),
+        }
+    }
+
     /// WGS84 geodetic position of a point in this CRS.
     pub fn to_geodetic(&self, p: &Point3<f64>) -> Geodetic {
         match self.kind {
