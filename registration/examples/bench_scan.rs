@@ -115,6 +115,11 @@ fn main() {
             100.0 * out / mb
         );
         println!("peak RSS after convert (VmHWM): {:.1} MiB", vm_hwm_mib());
+        let t = Instant::now();
+        let s = scan_file(&dst, &ScanLimits::default(), &mut |_, _| {}).expect("scan laz");
+        let dt = t.elapsed().as_secs_f64();
+        assert_eq!(s.points, n);
+        println!("scan_file of that LAZ: {dt:.2} s = {:.0} MB/s of LAZ, {:.1} M points/s", out / dt, n as f64 / dt / 1e6);
         let _ = std::fs::remove_file(&dst);
     }
     if !keep {

@@ -33,10 +33,10 @@ pub(crate) fn las_err(e: las::Error) -> IoError {
 /// Scale and offset for `bounds`; `keep` is a source quantisation to reuse when it is finer than
 /// the default on every axis.
 pub(crate) fn choose_transform(bounds: &Bounds, keep: Option<([f64; 3], [f64; 3])>) -> ([f64; 3], [f64; 3]) {
-    if let Some((s, o)) = keep {
-        if s.iter().all(|v| v.abs() <= DEFAULT_SCALE && *v > 0.0) {
-            return (s, o);
-        }
+    if let Some((s, o)) = keep
+        && s.iter().all(|v| v.abs() <= DEFAULT_SCALE && *v > 0.0)
+    {
+        return (s, o);
     }
     let mut scale = [DEFAULT_SCALE; 3];
     let mut offset = [0.0; 3];

@@ -164,15 +164,22 @@ fn decide(header: Option<&[String]>, sample: &VecDeque<(u64, Vec<f64>)>) -> Role
         if let Some(i) = pos(&["intensity", "i", "scalar_intensity", "int"]).filter(|&i| i >= 3) {
             r.intensity = Some((i, !ints_upto(i, 65535.0) && unit(i)));
         }
-        if let (Some(a), Some(b), Some(c)) = (pos(&["r", "red"]), pos(&["g", "green"]), pos(&["b", "blue"])) {
-            if a >= 3 && b == a + 1 && c == a + 2 && ints_upto(a, 255.0) && ints_upto(b, 255.0) && ints_upto(c, 255.0) {
-                r.rgb = Some(a);
-            }
+        if let (Some(a), Some(b), Some(c)) = (pos(&["r", "red"]), pos(&["g", "green"]), pos(&["b", "blue"]))
+            && a >= 3
+            && b == a + 1
+            && c == a + 2
+            && ints_upto(a, 255.0)
+            && ints_upto(b, 255.0)
+            && ints_upto(c, 255.0)
+        {
+            r.rgb = Some(a);
         }
-        if let (Some(a), Some(b), Some(c)) = (pos(&["nx", "normal_x"]), pos(&["ny", "normal_y"]), pos(&["nz", "normal_z"])) {
-            if a >= 3 && b == a + 1 && c == a + 2 {
-                r.normals = Some(a);
-            }
+        if let (Some(a), Some(b), Some(c)) = (pos(&["nx", "normal_x"]), pos(&["ny", "normal_y"]), pos(&["nz", "normal_z"]))
+            && a >= 3
+            && b == a + 1
+            && c == a + 2
+        {
+            r.normals = Some(a);
         }
     } else {
         let intensity_at = |c: usize| {

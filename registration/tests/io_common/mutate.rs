@@ -132,8 +132,8 @@ pub fn mutate(b: &mut Vec<u8>, r: &mut Rng) {
                 // a burst of damage in the first 4 KiB, where headers live
                 let at = r.below(len.min(4096));
                 let n = (1 + r.below(32)).min(len - at);
-                for k in at..at + n {
-                    b[k] = r.next() as u8;
+                for byte in &mut b[at..at + n] {
+                    *byte = r.next() as u8;
                 }
             }
             _ if len > 8 => {
