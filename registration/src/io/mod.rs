@@ -22,6 +22,20 @@
 //!   `points == 0`; whether that is acceptable (an upload is not) is the caller's decision.
 //! - Uncompressed LAS is decoded from raw records in 8 MiB slabs by our own code; a scan only takes
 //!   the min/max of the raw integers, which is what makes it run at memory speed.
+//! - LAZ is decoded on a worker thread (overlapping decompression with our decoding) and written
+//!   with `las`'s `laz-parallel` compressor.
+//!
+//! # Known limits
+//! - `laz`'s GPS-time decoder for LAZ point formats 6–10 recurses without bound on corrupt data.
+//!   [`scan_file`] therefore skips decoding that one layer (so a corrupt GPS layer passes a scan
+//!   and fails later in [`read_file`]); full reads run on a 2 GiB decoder stack, enough for corrupt
+//!   layers up to ~18 KB. A crafted file with a larger corrupt GPS layer can still overflow that
+//!   stack and abort the process: run `read_file`/`convert_to_laz` on untrusted LAZ in a child
+//!   process.
+//! - `binary_compressed` PCD is decompressed in memory (up to [`MAX_COMPRESSED_BODY`]).
+//! - NaN "holes" of organised PCD clouds are refused like any non-finite coordinate.
+//! - LAS output has no normals (no standard field) and no NIR (the cloud type has none), so
+//!   [`convert_to_laz`] writes point format 6 or 7, never 8.
 
 mod convert;
 mod e57;
