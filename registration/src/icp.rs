@@ -78,10 +78,12 @@ impl Default for IcpParams {
     }
 }
 
-/// A stage also ends when a step rotates by less than this (radians)...
-pub const STEP_ROTATION: f64 = 1e-5;
-/// ...and translates by less than this fraction of the stage's distance (1e-4 × 0.25 m = 25 µm).
-pub const STEP_TRANSLATION: f64 = 1e-4;
+/// A stage also ends when a step rotates by less than this (radians, 0.0057°)...
+pub const STEP_ROTATION: f64 = 1e-4;
+/// ...and translates by less than this fraction of the stage's distance (1e-3 × 0.25 m = 0.25 mm):
+/// far below the accuracy any of our data support, and each further iteration is a full pass of
+/// nearest-neighbour searches over the source.
+pub const STEP_TRANSLATION: f64 = 1e-3;
 
 /// What one stage of the schedule did.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -90,7 +92,7 @@ pub struct IcpStage {
     pub distance: f64,
     /// Iterations run.
     pub iterations: usize,
-    /// True when the criteria stopped it, or it reached the cap with a last step within 10× the step
+    /// True when the criteria stopped it, or it reached the cap with a last step within 3× the step
     /// tolerances (settled).
     pub converged: bool,
     /// Share of source points with a correspondence at the end.
@@ -212,9 +214,9 @@ pub fn icp(
                 break;
             }
         }
-        // At the cap, a stage whose last step was within 10× the step tolerances has settled (it is
+        // At the cap, a stage whose last step was within 3× the step tolerances has settled (it is
         // trading a few boundary points back and forth), which we count as converged.
-        if !stage.converged && last_step.0 < 10.0 * STEP_ROTATION && last_step.1 < 10.0 * STEP_TRANSLATION * dist {
+        if !stage.converged && last_step.0 < 3.0 * STEP_ROTATION && last_step.1 < 3.0 * STEP_TRANSLATION * dist {
             stage.converged = true;
         }
         stages.push(stage);

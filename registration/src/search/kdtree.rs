@@ -18,39 +18,63 @@ pub struct Neighbour {
 /// An immutable k-d tree over 3-D points.
 ///
 /// Built once, queried from many threads (`Sync`). An empty point set gives an empty tree whose
-/// queries return nothing.
+/// queries return nothing. Points are stored in `f32` **relative to the centre of their bounds**
+/// (kiddo's f32 leaves are searched with twice the SIMD width of f64): for a cloud 10 km across
+/// that is 0.5 mm resolution at worst, so UTM or ECEF inputs are safe. The returned squared
+/// distances are recomputed in `f64` from a copy of the points, so they are exact.
 pub struct KdTree {
-    tree: Option<ImmutableKdTree<f64, 3>>,
-    len: usize,
+    tree: Option<ImmutableKdTree<f32, 3>>,
+    origin: [f64; 3],
+    points: Vec<Point3<f64>>,
 }
 
 impl KdTree {
     /// Builds a tree over `points`; neighbour indices refer to this slice.
     pub fn new(points: &[Point3<f64>]) -> Self {
         if points.is_empty() {
-            return KdTree { tree: None, len: 0 };
+            return KdTree { tree: None, origin: [0.0; 3], points: Vec::new() };
         }
-        let entries: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in points {
+            for i in 0..3 {
+                min[i] = min[i].min(p[i]);
+                max[i] = max[i].max(p[i]);
+            }
+        }
+        let origin = [0.5 * (min[0] + max[0]), 0.5 * (min[1] + max[1]), 0.5 * (min[2] + max[2])];
+        let entries: Vec<[f32; 3]> =
+            points.iter().map(|p| [(p.x - origin[0]) as f32, (p.y - origin[1]) as f32, (p.z - origin[2]) as f32]).collect();
         let tree = ImmutableKdTree::new_from_slice(&entries).ok();
-        KdTree { tree, len: points.len() }
+        KdTree { tree, origin, points: points.to_vec() }
+    }
+
+    #[inline]
+    fn hit(&self, item: u32, q: &Point3<f64>) -> Neighbour {
+        let index = item as usize;
+        Neighbour { index, dist_sq: (self.points[index] - q).norm_squared() }
+    }
+
+    #[inline]
+    fn local(&self, q: &Point3<f64>) -> [f32; 3] {
+        [(q.x - self.origin[0]) as f32, (q.y - self.origin[1]) as f32, (q.z - self.origin[2]) as f32]
     }
 
     /// Number of points in the tree.
     pub fn len(&self) -> usize {
-        self.len
+        self.points.len()
     }
 
     /// True when the tree holds no point.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.points.is_empty()
     }
 
     /// The nearest point to `q`, if the tree is not empty.
     #[inline]
     pub fn nearest(&self, q: &Point3<f64>) -> Option<Neighbour> {
         let tree = self.tree.as_ref()?;
-        let r = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
-        Some(Neighbour { index: r.item as usize, dist_sq: r.distance })
+        let r = tree.query(&self.local(q)).nearest_one::<SquaredEuclidean<f32>>().execute();
+        Some(self.hit(r.item, q))
     }
 
     /// The nearest point to `q` if one lies within `radius` (metres). Faster than [`KdTree::nearest`]
@@ -59,8 +83,9 @@ impl KdTree {
     pub fn nearest_within(&self, q: &Point3<f64>, radius: f64) -> Option<Neighbour> {
         let tree = self.tree.as_ref()?;
         let k = NonZero::new(1usize)?;
-        let r = tree.query(&[q.x, q.y, q.z]).nearest_n::<SquaredEuclidean<f64>>(k).within(radius * radius).execute();
-        r.first().map(|n| Neighbour { index: n.item as usize, dist_sq: n.distance })
+        let r = tree.query(&self.local(q)).nearest_n::<SquaredEuclidean<f32>>(k).within((radius * radius) as f32).execute();
+        // The f32 radius test can admit a point a hair beyond the radius: re-check in f64.
+        r.first().map(|n| self.hit(n.item, q)).filter(|n| n.dist_sq <= radius * radius)
     }
 
     /// Up to `k` nearest points to `q` within `radius` (metres), nearest first.
@@ -68,13 +93,14 @@ impl KdTree {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k)) else {
             return Vec::new();
         };
-        let r2 = radius * radius;
-        tree.query(&[q.x, q.y, q.z])
-            .nearest_n::<SquaredEuclidean<f64>>(k)
+        let r2 = (radius * radius) as f32;
+        tree.query(&self.local(q))
+            .nearest_n::<SquaredEuclidean<f32>>(k)
             .within(r2)
             .execute()
             .into_iter()
-            .map(|n| Neighbour { index: n.item as usize, dist_sq: n.distance })
+            .map(|n| self.hit(n.item, q))
+            .filter(|n| n.dist_sq <= radius * radius)
             .collect()
     }
 
@@ -112,12 +138,24 @@ mod tests {
             let q = Point3::new(rnd() * 10.0, rnd() * 10.0, rnd());
             let n = tree.nearest(&q).unwrap();
             let (_, d) = brute(&pts, &q);
-            assert!((n.dist_sq - d).abs() < 1e-12);
+            assert!((n.dist_sq - d).abs() < 1e-12, "{} vs {d}", n.dist_sq);
             let w = tree.nearest_within(&q, 0.3);
             assert_eq!(w.map(|n| n.index), (d <= 0.09).then(|| n.index));
             let k = tree.knn_within(&q, 10, 1.0);
             assert!(k.len() <= 10 && k.iter().all(|n| n.dist_sq <= 1.0));
             assert!(k.windows(2).all(|w| w[0].dist_sq <= w[1].dist_sq));
+        }
+    }
+
+    #[test]
+    fn utm_sized_coordinates_keep_their_neighbours() {
+        let base = Point3::new(373_000.0, 4_300_000.0, 50.0);
+        let pts: Vec<Point3<f64>> = (0..1000).map(|i| base + nalgebra::Vector3::new((i % 40) as f64 * 0.01, (i / 40) as f64 * 0.01, 0.0)).collect();
+        let tree = KdTree::new(&pts);
+        for (i, p) in pts.iter().enumerate().step_by(37) {
+            let n = tree.nearest(&(p + nalgebra::Vector3::new(0.001, 0.0, 0.0))).unwrap();
+            assert_eq!(n.index, i);
+            assert!((n.dist_sq.sqrt() - 0.001).abs() < 1e-5);
         }
     }
 

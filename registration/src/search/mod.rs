@@ -2,12 +2,13 @@
 //!
 //! - [`KdTree`]: an immutable kiddo 6 k-d tree over 3-D points, with the three queries the pipeline
 //!   needs (nearest one, k nearest within a radius, all within a radius). Coordinates are shifted to
-//!   the tree's own origin and held in `f64`, so UTM- or ECEF-sized coordinates lose nothing.
+//!   the tree's own origin (the centre of the points' bounds) and held in `f32` there, so UTM- or
+//!   ECEF-sized inputs keep sub-millimetre resolution for any cloud up to ~10 km across.
 //! - [`feature_knn`]: exact k-nearest FPFH descriptors by blocked brute force (a GEMM), which
 //!   beats a k-d tree in 33 dimensions.
 //!
-//! A voxel hash map was tried as the ICP correspondence index; the k-d tree is not the bottleneck at
-//! the cloud sizes we measure (see the stage table in the comparison script), so only the tree ships.
+//! No voxel hash map ships: with the bounded-radius query ICP uses, the tree has been fast enough at
+//! the sizes we measure; a VGICP-style voxel map is the next step for paper-scale clouds.
 
 mod feature_knn;
 mod kdtree;
