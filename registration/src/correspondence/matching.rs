@@ -18,7 +18,7 @@ use nalgebra::Point3;
 use super::Correspondence;
 use crate::features::Fpfh;
 use crate::pose::Prior;
-use crate::search::feature_knn;
+use crate::search::{feature_knn, feature_nn_both};
 
 /// Matching options.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,7 +64,17 @@ pub fn match_features(src: &[Fpfh], dst: &[Fpfh], params: &MatchParams, gate: Op
     if src.is_empty() || dst.is_empty() {
         return Vec::new();
     }
-    let k = if gate.is_some() { params.gated_candidates.max(1) } else { 1 };
+    if gate.is_none() {
+        // Ungated: one pass of matrix products gives both directions.
+        let (fwd, bwd) = feature_nn_both(src, dst);
+        let one_sided: Vec<Correspondence> = fwd.iter().enumerate().filter_map(|(i, j)| j.map(|j| (i, j))).collect();
+        if !params.mutual {
+            return one_sided;
+        }
+        let mutual: Vec<Correspondence> = one_sided.iter().copied().filter(|&(i, j)| bwd[j] == Some(i)).collect();
+        return if mutual.len() >= params.min_mutual { mutual } else { one_sided };
+    }
+    let k = params.gated_candidates.max(1);
     let choose = |nn: Vec<Vec<(usize, f32)>>, forward: bool| -> Vec<Option<usize>> {
         nn.into_par_iter()
             .enumerate()

@@ -47,6 +47,61 @@ pub fn feature_knn(queries: &[Fpfh], refs: &[Fpfh], k: usize) -> Vec<Vec<(usize,
         .collect()
 }
 
+/// Nearest descriptor in both directions with one set of matrix products: for each query its
+/// nearest reference, and for each reference its nearest query (what the mutual filter needs). Half
+/// the work of two [`feature_knn`] calls with k = 1.
+pub fn feature_nn_both(queries: &[Fpfh], refs: &[Fpfh]) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
+    if queries.is_empty() || refs.is_empty() {
+        return (vec![None; queries.len()], vec![None; refs.len()]);
+    }
+    let m = refs.len();
+    let b = DMatrix::<f32>::from_fn(m, FPFH_BINS, |r, c| refs[r][c]);
+    let bn: Vec<f32> = refs.iter().map(|f| f.iter().map(|v| v * v).sum()).collect();
+    let (bn, b) = (&bn, &b);
+    let blocks: Vec<(Vec<Option<usize>>, Vec<(f32, usize)>)> = queries
+        .par_chunks(BLOCK)
+        .enumerate()
+        .map(|(bi, block)| {
+            let at = DMatrix::<f32>::from_fn(FPFH_BINS, block.len(), |r, c| block[c][r]);
+            let dots = b * &at;
+            let mut col_best = vec![(f32::INFINITY, usize::MAX); m];
+            let rows = block
+                .iter()
+                .enumerate()
+                .map(|(i, q)| {
+                    let an: f32 = q.iter().map(|v| v * v).sum();
+                    let col = &dots.as_slice()[i * m..(i + 1) * m];
+                    let (mut best, mut bj) = (f32::INFINITY, None);
+                    for j in 0..m {
+                        let d = (an + bn[j] - 2.0 * col[j]).max(0.0);
+                        if d < best {
+                            best = d;
+                            bj = Some(j);
+                        }
+                        if d < col_best[j].0 {
+                            col_best[j] = (d, bi * BLOCK + i);
+                        }
+                    }
+                    bj
+                })
+                .collect();
+            (rows, col_best)
+        })
+        .collect();
+    let mut fwd = Vec::with_capacity(queries.len());
+    let mut best = vec![(f32::INFINITY, usize::MAX); m];
+    for (rows, cols) in blocks {
+        fwd.extend(rows);
+        for (b, c) in best.iter_mut().zip(cols) {
+            if c.0 < b.0 {
+                *b = c;
+            }
+        }
+    }
+    let bwd = best.into_iter().map(|(_, i)| (i != usize::MAX).then_some(i)).collect();
+    (fwd, bwd)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -64,6 +119,14 @@ mod tests {
         };
         let (q, r) = (mk(1, 300), mk(7, 500));
         let got = feature_knn(&q, &r, 3);
+        let (fwd, bwd) = feature_nn_both(&q, &r);
+        let back = feature_knn(&r, &q, 1);
+        for (i, g) in got.iter().enumerate() {
+            assert_eq!(fwd[i], Some(g[0].0));
+        }
+        for (j, b) in back.iter().enumerate() {
+            assert_eq!(bwd[j], Some(b[0].0));
+        }
         for (i, qi) in q.iter().enumerate() {
             let mut all: Vec<(usize, f32)> = r.iter().enumerate().map(|(j, rj)| (j, qi.iter().zip(rj).map(|(a, b)| (a - b) * (a - b)).sum())).collect();
             all.sort_by(|a, b| a.1.total_cmp(&b.1));

@@ -13,5 +13,5 @@
 mod feature_knn;
 mod kdtree;
 
-pub use feature_knn::feature_knn;
+pub use feature_knn::{feature_knn, feature_nn_both};
 pub use kdtree::{KdTree, Neighbour};
