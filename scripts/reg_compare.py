@@ -9,7 +9,7 @@ composed back in.
 
 Our side: `sitetwin register SRC TGT --voxel v --json` (+ `--init`, `--prior-rot-deg 10.5
 --prior-trans-m 5.5` for the perturbed start: a GPS-sized error of 10° yaw, 2° tilt, 5 m).
-Loading is excluded on both sides. Stage groups compared: voxel, normals, fpfh, ransac (feature
+Loading is excluded on both sides. A status marked `*` came from our coarse-to-fine fallback. Stage groups compared: voxel, normals, fpfh, ransac (feature
 matching + RANSAC), icp (full-cloud normals + ICP), total.
 """
 import argparse
@@ -109,27 +109,31 @@ def ours(binary, src_path, tgt_path, v, init, prior):
     if p.returncode not in (0, 3):
         raise RuntimeError(f"sitetwin register failed ({p.returncode}): {p.stderr.strip()}")
     out = json.loads(p.stdout)
-    st = {s["name"]: s["seconds"] for s in out["stages"]}
-    t = {
-        "voxel": st.get("voxel", 0) + st.get("prepare", 0),
-        "normals": st.get("normals", 0),
-        "fpfh": st.get("fpfh", 0),
-        "ransac": st.get("match", 0) + st.get("ransac", 0),
-        "icp": st.get("icp_normals", 0) + st.get("icp", 0) + st.get("evaluate", 0),
-    }
+    group = {"prepare": "voxel", "voxel": "voxel", "normals": "normals", "fpfh": "fpfh", "match": "ransac",
+             "ransac": "ransac", "icp_normals": "icp", "icp": "icp", "evaluate": "icp"}
+    t = {g: 0.0 for g in ("voxel", "normals", "fpfh", "ransac", "icp")}
+    for s in out["stages"]:
+        # A coarse-to-fine fallback repeats stages (prefixed `coarse_` for its global pass): all count.
+        g = group.get(s["name"].removeprefix("coarse_"))
+        if g:
+            t[g] += s["seconds"]
     t["total"] = sum(t.values())
-    return np.array(out["transform"]), t, out["status"]
+    status = out["status"] + ("*" if out.get("icp_start") == "coarse" else "")
+    return np.array(out["transform"]), t, status
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", required=True)
     ap.add_argument("--data", required=True)
-    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="skip the 0.1 m-voxel SERC run")
+    ap.add_argument("--only", action="append", help="NAME:VOXEL, repeatable: run just these")
     a = ap.parse_args()
     runs = [("kitti_velodyne", 0.5), ("3dmatch_indoor", 0.05), ("bunny", 0.005), ("serc_als_to_uls", 0.5)]
     if not a.quick:
         runs.append(("serc_als_to_uls", 0.1))
+    if a.only:
+        runs = [(o.split(":")[0], float(o.split(":")[1])) for o in a.only]
     stages = ["voxel", "normals", "fpfh", "ransac", "icp", "total"]
     print(f"{'pair':16} {'voxel':>6} {'start':9} | {'Open3D °':>9} {'m':>8} | {'ours °':>8} {'m':>8} {'status':>14} | "
           + " ".join(f"{s + ' x':>9}" for s in stages))

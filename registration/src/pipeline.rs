@@ -224,7 +224,8 @@ pub struct RegistrationResult {
     pub icp: Vec<IcpStage>,
     /// Point-to-plane conditioning at the end (see [`crate::icp::IcpResult::conditioning`]).
     pub conditioning: f64,
-    /// Which start the kept ICP came from: `"global"` or `"init"`.
+    /// Which start the kept ICP came from: `"global"`, `"init"`, or `"coarse"` (the coarse-to-fine
+    /// fallback: global registration at a coarser voxel, then ICP at the requested one).
     pub icp_start: &'static str,
 }
 
@@ -279,7 +280,65 @@ pub const MIN_DOWNSAMPLED: usize = 10;
 /// Errors when an input cannot be registered at all (empty, non-finite, all points identical, a
 /// voxel that leaves fewer than [`MIN_DOWNSAMPLED`] points); a run that completes returns a result
 /// whose [`Convergence`] says whether to trust it.
+///
+/// **Coarse-to-fine fallback.** When the run at the requested voxel ends without converging, and a
+/// voxel [`COARSE_FACTOR`] times larger still leaves enough points, the global stage is run again at
+/// that coarser voxel (FPFH is more distinctive at a larger scale, where a fine voxel sees only bark
+/// and leaves), and its answer refined by ICP at the requested voxel. The fallback's answer is kept
+/// only if it converges and respects the prior; its stages are appended to the stage list.
 pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, progress: Progress<'_>) -> Result<RegistrationResult> {
+    let first = align_once(source, target, settings, progress)?;
+    if first.convergence.is_converged() || !settings.global {
+        return Ok(first);
+    }
+    let coarse_voxel = first.voxel * COARSE_FACTOR;
+    let coarse_settings = Settings { voxel: VoxelSize::Fixed(coarse_voxel), ..settings.clone() };
+    let Ok(coarse) = align_once(source, target, &coarse_settings, &mut |_, _| {}) else { return Ok(first) };
+    if !coarse.convergence.is_converged() {
+        return Ok(first);
+    }
+    let fine_settings = Settings {
+        voxel: VoxelSize::Fixed(first.voxel),
+        init: coarse.transform,
+        prior: Prior::default(),
+        global: false,
+        ..settings.clone()
+    };
+    let Ok(mut fine) = align_once(source, target, &fine_settings, &mut |_, _| {}) else { return Ok(first) };
+    // The user's prior, checked in target coordinates: correction = T · init⁻¹ about init·centroid.
+    let Some(init_inv) = settings.init.try_inverse() else { return Ok(first) };
+    let c = transform_point(&settings.init, &centroid(source));
+    if !fine.convergence.is_converged() || !settings.prior.admits(&(fine.transform * init_inv), &c) {
+        return Ok(first);
+    }
+    let mut stages = first.stages;
+    stages.extend(coarse.stages.into_iter().map(|s| StageReport { name: coarse_name(s.name), ..s }));
+    stages.extend(fine.stages);
+    fine.stages = stages;
+    fine.global = coarse.global;
+    fine.icp_start = "coarse";
+    Ok(fine)
+}
+
+/// How much coarser the fallback's voxel is.
+pub const COARSE_FACTOR: f64 = 5.0;
+
+fn coarse_name(name: &'static str) -> &'static str {
+    match name {
+        "prepare" => "coarse_prepare",
+        "voxel" => "coarse_voxel",
+        "normals" => "coarse_normals",
+        "fpfh" => "coarse_fpfh",
+        "match" => "coarse_match",
+        "ransac" => "coarse_ransac",
+        "icp_normals" => "coarse_icp_normals",
+        "icp" => "coarse_icp",
+        "evaluate" => "coarse_evaluate",
+        other => other,
+    }
+}
+
+fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, progress: Progress<'_>) -> Result<RegistrationResult> {
     settings.validate()?;
     let mut stages = Vec::new();
     let mut clock = Instant::now();
