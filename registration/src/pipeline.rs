@@ -284,7 +284,8 @@ pub const MIN_DOWNSAMPLED: usize = 10;
 /// **Coarse-to-fine fallback.** When the run at the requested voxel ends without converging, and a
 /// voxel [`COARSE_FACTOR`] times larger still leaves enough points, the global stage is run again at
 /// that coarser voxel (FPFH is more distinctive at a larger scale, where a fine voxel sees only bark
-/// and leaves), and its answer refined by ICP at the requested voxel. The fallback's answer is kept
+/// and leaves), and its answer refined by ICP at the requested voxel; if that refinement does not
+/// converge, the coarse answer is returned (its `voxel` says which). The fallback's answer is kept
 /// only if it converges and respects the prior; its stages are appended to the stage list.
 pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, progress: Progress<'_>) -> Result<RegistrationResult> {
     let first = align_once(source, target, settings, progress)?;
@@ -304,20 +305,28 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
         global: false,
         ..settings.clone()
     };
-    let Ok(mut fine) = align_once(source, target, &fine_settings, &mut |_, _| {}) else { return Ok(first) };
     // The user's prior, checked in target coordinates: correction = T · init⁻¹ about init·centroid.
     let Some(init_inv) = settings.init.try_inverse() else { return Ok(first) };
     let c = transform_point(&settings.init, &centroid(source));
-    if !fine.convergence.is_converged() || !settings.prior.admits(&(fine.transform * init_inv), &c) {
+    let admitted = |t: &Matrix4<f64>| settings.prior.admits(&(t * init_inv), &c);
+    if !admitted(&coarse.transform) {
         return Ok(first);
     }
     let mut stages = first.stages;
-    stages.extend(coarse.stages.into_iter().map(|s| StageReport { name: coarse_name(s.name), ..s }));
-    stages.extend(fine.stages);
-    fine.stages = stages;
-    fine.global = coarse.global;
-    fine.icp_start = "coarse";
-    Ok(fine)
+    stages.extend(coarse.stages.iter().cloned().map(|s| StageReport { name: coarse_name(s.name), ..s }));
+    // Refine at the requested voxel; if that does not converge (data noisier than the fine voxel:
+    // SERC's airborne-vs-drone pair fits only 15 % of points within 0.1 m even at the ground truth),
+    // the coarse answer stands, reported at its own voxel.
+    let mut kept = match align_once(source, target, &fine_settings, &mut |_, _| {}) {
+        Ok(fine) if fine.convergence.is_converged() && admitted(&fine.transform) => {
+            stages.extend(fine.stages.iter().cloned());
+            RegistrationResult { global: coarse.global.clone(), ..fine }
+        }
+        _ => coarse,
+    };
+    kept.stages = stages;
+    kept.icp_start = "coarse";
+    Ok(kept)
 }
 
 /// How much coarser the fallback's voxel is.

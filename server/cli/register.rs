@@ -151,9 +151,10 @@ fn rows(m: &Matrix4<f64>) -> Vec<[f64; 4]> {
     (0..4).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect()
 }
 
-/// A threshold as a JSON key: shortest decimal form (`0.5`, `1`, `1.5`).
+/// A threshold as a JSON key: shortest decimal form (`0.5`, `1`, `1.5`), rounded to the micrometre
+/// so that 3 × 0.1 prints as `0.3`.
 fn key(t: f64) -> String {
-    format!("{t}")
+    format!("{}", (t * 1e6).round() / 1e6)
 }
 
 /// The `--json` object.
