@@ -12,8 +12,9 @@ server=""
 trap '[ -n "$server" ] && kill $server 2>/dev/null; rm -rf "$work"' EXIT
 
 cargo build --release --quiet --bin sitetwin --example make_las
-bin=target/release/sitetwin
-points=$(target/release/examples/make_las "$work/big.las" "$size")
+tdir=${CARGO_TARGET_DIR:-target}
+bin=$tdir/release/sitetwin
+points=$("$tdir/release/examples/make_las" "$work/big.las" "$size")
 bytes=$(stat -c %s "$work/big.las")
 echo "file: $bytes bytes, $points points (LAS 1.2, point format 3)"
 
@@ -25,7 +26,7 @@ site=$(curl -sf -H 'content-type: application/json' localhost:$port/api/v1/sites
 
 rates=()
 for r in $(seq "$runs"); do
-  out=$(curl -s -o "$work/resp.json" -w '%{http_code} %{time_total}' --data-binary @"$work/big.las" \
+  out=$(curl -s -o "$work/resp.json" -w "%{http_code} %{time_total}" -X POST -H "Expect:" -T "$work/big.las" \
         "localhost:$port/api/v1/sites/$site/clouds?name=run$r")
   code=${out% *}; secs=${out#* }
   [ "$code" = 201 ] || { echo "upload $r answered $code: $(cat "$work/resp.json")"; exit 1; }

@@ -24,7 +24,7 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
         tracing::info!(swept, "removed leftovers of interrupted uploads");
     }
     let metrics = Arc::new(Metrics::default());
-    let jobs = Jobs::start(db.clone(), files.clone(), metrics.clone(), config.background_workers);
+    let jobs = Jobs::start(db.clone(), files.clone(), metrics.clone(), config.background_workers, config.worker_exe.clone());
     let resumed = jobs.resume(&db).await.map_err(|e| e.to_string())?;
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");

@@ -19,6 +19,9 @@ pub struct ServerConfig {
     pub no_auth: bool,
     /// How many background cloud jobs (LAZ copies, …) run at once.
     pub background_workers: usize,
+    /// The `sitetwin` executable that runs decoder-heavy jobs in a child process (`sitetwin convert`),
+    /// so a decoder crash on a hostile file cannot take the server down. `None` runs them in-process.
+    pub worker_exe: Option<PathBuf>,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -34,6 +37,7 @@ impl ServerConfig {
             max_upload_bytes: DEFAULT_MAX_UPLOAD_BYTES,
             no_auth: false,
             background_workers: 1,
+            worker_exe: None,
         }
     }
 

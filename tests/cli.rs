@@ -123,6 +123,15 @@ fn bad_flags_fail_with_one_line() {
     let out = sitetwin().args(["token", "create", "--role", "root", "--data-dir"]).arg(dir.path()).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("viewer, ingest or admin"));
+    let out = sitetwin().args(["convert", "/nonexistent/cloud.las"]).arg(dir.path().join("out.laz")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let junk = dir.path().join("junk.bin");
+    std::fs::write(&junk, [7u8; 5000]).unwrap();
+    let out = sitetwin().arg("convert").arg(&junk).arg(dir.path().join("out.laz")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(!dir.path().join("out.laz").exists());
     let out = sitetwin().args(["serve", "--database-url", "mysql://x", "--data-dir"]).arg(dir.path()).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported database URL"));

@@ -262,6 +262,10 @@ async fn crs_parameter(app: &TestApp) {
     assert_eq!(s, 201);
     assert_eq!(from_file["crs_source"], "file", "{from_file}");
     assert!(from_file["crs"].is_string());
+    // autzen's CRS (NAD83 / Oregon Lambert, feet) is one we cannot convert: the site keeps no origin
+    // rather than a guessed one.
+    let (_, got) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
+    assert!(got["origin"].is_null(), "{got}");
     let (s, overridden) = upload(app, &site, "?name=b&crs=EPSG:32610", bytes).await;
     assert_eq!(s, 201);
     assert_eq!(overridden["crs"], "EPSG:32610");
@@ -272,11 +276,6 @@ async fn crs_parameter(app: &TestApp) {
     let (s, plain) = upload(app, &site, "?name=c", ply).await;
     assert_eq!(s, 201);
     assert!(plain["crs"].is_null());
-
-    // autzen's CRS (NAD83 / Oregon Lambert, feet) is one we cannot convert: the site keeps no origin
-    // rather than a guessed one.
-    let (_, got) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
-    assert!(got["origin"].is_null(), "{got}");
 
     // The SERC drone lidar is in UTM 18N on WGS84: a site without an origin takes it from the cloud.
     let serc = new_site(app, "serc").await;

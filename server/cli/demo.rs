@@ -41,6 +41,7 @@ pub fn run(args: &DemoArgs) -> Result<(), CliError> {
     config.bind = args.bind;
     config.database_url = args.storage.database_url.clone();
     config.no_auth = true;
+    config.worker_exe = std::env::current_exe().ok();
     config.validate().map_err(CliError::BadInput)?;
     runtime()?.block_on(async move {
         let state = crate::app::build_state(config.clone()).await.map_err(CliError::Failed)?;

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod convert;
 pub mod demo;
 pub mod serve;
 pub mod token;
@@ -56,6 +57,8 @@ enum Command {
     Token(token::TokenArgs),
     /// Serve a demo site on loopback, without authentication.
     Demo(demo::DemoArgs),
+    /// Convert any cloud we read to LAZ.
+    Convert(convert::ConvertArgs),
     /// Track one camera's detections (BoT-SORT) into MOTChallenge results.
     Track(track::TrackArgs),
     /// Score MOTChallenge results against ground truth (CLEAR-MOT, IDF1, HOTA).
@@ -92,6 +95,7 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Serve(args)) => serve::run(&args),
         Some(Command::Token(args)) => token::run(&args),
         Some(Command::Demo(args)) => demo::run(&args),
+        Some(Command::Convert(args)) => convert::run(&args),
         Some(Command::Track(args)) => track::run(&args),
         Some(Command::EvalMot(args)) => eval_mot::run(&args),
         Some(Command::Register(args)) => register::run(&args),

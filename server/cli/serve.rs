@@ -44,6 +44,7 @@ impl ServeArgs {
         c.database_url = self.storage.database_url.clone();
         c.max_upload_bytes = self.max_upload_bytes;
         c.no_auth = self.no_auth;
+        c.worker_exe = std::env::current_exe().ok();
         c
     }
 }

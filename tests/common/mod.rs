@@ -82,6 +82,8 @@ impl TestApp {
     pub async fn start_with(backend: Backend, configure: impl FnOnce(&mut ServerConfig)) -> Option<TestApp> {
         let dir = tempdir::TempDir::new("app");
         let mut config = ServerConfig::new(dir.path().join("data"));
+        // Background conversions run in a child `sitetwin convert`, as in the real server.
+        config.worker_exe = Some(PathBuf::from(env!("CARGO_BIN_EXE_sitetwin")));
         let mut postgres_db = None;
         if backend == Backend::Postgres {
             let url = fresh_postgres_database().await?;
