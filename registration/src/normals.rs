@@ -100,7 +100,7 @@ pub fn pca_normal<'a>(pts: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Opt
 /// iterative solver when the smallest eigenvalue is (nearly) repeated.
 pub fn smallest_eigenvector(cov: &Matrix3<f64>) -> Option<Vector3<f64>> {
     let scale = cov.abs().max();
-    if !(scale > 0.0) || !scale.is_finite() {
+    if !scale.is_finite() || scale <= 0.0 {
         return None;
     }
     let a = cov / scale;

@@ -313,7 +313,7 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
         return Ok(first);
     }
     let mut stages = first.stages;
-    stages.extend(coarse.stages.iter().cloned().map(|s| StageReport { name: coarse_name(s.name), ..s }));
+    stages.extend(coarse.stages.iter().map(|s| StageReport { name: coarse_name(s.name), ..s.clone() }));
     // Refine at the requested voxel; if that does not converge (data noisier than the fine voxel:
     // SERC's airborne-vs-drone pair fits only 15 % of points within 0.1 m even at the ground truth),
     // the coarse answer stands, reported at its own voxel.

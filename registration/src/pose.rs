@@ -76,7 +76,7 @@ impl Prior {
 
     /// Validates the bounds (non-negative, not NaN).
     pub fn validate(&self) -> Result<()> {
-        if !(self.max_rotation >= 0.0) || !(self.max_translation >= 0.0) {
+        if self.max_rotation.is_nan() || self.max_rotation < 0.0 || self.max_translation.is_nan() || self.max_translation < 0.0 {
             return Err(RegistrationError::InvalidParameter("prior bounds must be non-negative".into()));
         }
         Ok(())

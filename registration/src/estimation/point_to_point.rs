@@ -54,7 +54,7 @@ fn estimate(pairs: impl Iterator<Item = (Point3<f64>, Point3<f64>, f64)> + Clone
     let (mut wsum, mut n) = (0.0, 0usize);
     let (mut ma, mut mb) = (Vector3::zeros(), Vector3::zeros());
     for (a, b, w) in pairs.clone() {
-        if !(w >= 0.0) || !w.is_finite() {
+        if !w.is_finite() || w < 0.0 {
             return None;
         }
         wsum += w;
@@ -77,7 +77,7 @@ fn estimate(pairs: impl Iterator<Item = (Point3<f64>, Point3<f64>, f64)> + Clone
     }
     cov /= wsum;
     var_a /= wsum;
-    if !(var_a > 0.0) {
+    if var_a.is_nan() || var_a <= 0.0 {
         return None;
     }
     let svd = cov.svd(true, true);

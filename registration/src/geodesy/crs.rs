@@ -109,7 +109,7 @@ impl Crs {
         check_datum(&horizontal)?;
         let kind = match horizontal.key.as_str() {
             "GEOCCS" => CrsKind::Geocentric,
-            "GEODCRS" | "GEOGCRS" if horizontal.find(&["CS"]).and_then(|c| c.args.get(0)).is_some_and(|a| a.as_word().is_some_and(|w| w.eq_ignore_ascii_case("cartesian"))) => {
+            "GEODCRS" | "GEOGCRS" if horizontal.find(&["CS"]).and_then(|c| c.args.first()).is_some_and(|a| a.as_word().is_some_and(|w| w.eq_ignore_ascii_case("cartesian"))) => {
                 CrsKind::Geocentric
             }
             "GEOGCS" | "GEOGCRS" | "GEODCRS" => CrsKind::Geographic,

@@ -66,7 +66,7 @@ pub fn georeference(sfm: &[Point3<f64>], site: &[Point3<f64>], params: &GeorefPa
     if sfm.iter().chain(site).any(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(RegistrationError::InvalidInput("a camera centre or GPS position is not finite".into()));
     }
-    if !(params.inlier_threshold > 0.0) {
+    if params.inlier_threshold.is_nan() || params.inlier_threshold <= 0.0 {
         return Err(RegistrationError::InvalidParameter("inlier threshold must be positive".into()));
     }
     let n = sfm.len();

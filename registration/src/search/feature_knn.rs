@@ -58,7 +58,8 @@ pub fn feature_nn_both(queries: &[Fpfh], refs: &[Fpfh]) -> (Vec<Option<usize>>, 
     let b = DMatrix::<f32>::from_fn(m, FPFH_BINS, |r, c| refs[r][c]);
     let bn: Vec<f32> = refs.iter().map(|f| f.iter().map(|v| v * v).sum()).collect();
     let (bn, b) = (&bn, &b);
-    let blocks: Vec<(Vec<Option<usize>>, Vec<(f32, usize)>)> = queries
+    type Block = (Vec<Option<usize>>, Vec<(f32, usize)>);
+    let blocks: Vec<Block> = queries
         .par_chunks(BLOCK)
         .enumerate()
         .map(|(bi, block)| {
