@@ -16,6 +16,7 @@ pub mod track;
 pub mod eval_mot;
 pub mod georef;
 pub mod register;
+pub mod synth;
 
 /// Why a subcommand failed; each variant maps to one exit code.
 #[derive(Debug, thiserror::Error)]
@@ -67,6 +68,8 @@ enum Command {
     Register(register::RegisterArgs),
     /// Georeference an SfM cloud from its camera centres and their GPS positions.
     Georef(georef::GeorefArgs),
+    /// Write a synthetic construction-site scenario with ground truth.
+    Synth(synth::SynthArgs),
 }
 
 #[derive(Debug, Parser)]
@@ -100,5 +103,6 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::EvalMot(args)) => eval_mot::run(&args),
         Some(Command::Register(args)) => register::run(&args),
         Some(Command::Georef(args)) => georef::run(&args),
+        Some(Command::Synth(args)) => synth::run(&args),
     }
 }
