@@ -60,3 +60,16 @@ fn bunny() {
     // better than at the GT (fitness at 1, 2.5, 5 mm all higher); bound = measured plus margin.
     check("bunny", 0.005, 0.9, 0.0025);
 }
+
+#[test]
+fn serc_at_a_fine_voxel_falls_back_to_coarse_to_fine() {
+    // At 0.1 m, FPFH on a forest is not distinctive enough from the identity start (Open3D ends
+    // 176° off here); the pipeline's coarse-to-fine fallback must still find the answer, and say so.
+    let Some(p) = common::pair("serc_als_to_uls") else { return };
+    let s = Settings::default().with_voxel(VoxelSize::Fixed(0.1));
+    let r = align(&p.source, &p.target, &s, &mut |_, _| {}).expect("registration runs");
+    let (deg, m) = pose_error(&p.gt, &r.transform, &centroid(&p.source));
+    eprintln!("serc 0.1: {deg:.3}° {m:.4} m {:?} via {} at voxel {}", r.convergence, r.icp_start, r.voxel);
+    assert!(r.convergence.is_converged());
+    assert!(deg <= 0.3 && m <= 0.25, "{deg:.3}° / {m:.4} m");
+}
