@@ -11,6 +11,7 @@ use sitetwin::synth::scene::Scene;
 use sitetwin::synth::{generate, Report, Scale, SynthConfig};
 use sitetwin_registration::geodesy::{Crs, SiteFrame, Geodetic};
 use sitetwin_registration::io::{read_file, CrsInfo};
+use sitetwin_registration::search::KdTree;
 use sitetwin_tracking::camera::CamerasFile;
 
 fn target_dir(name: &str) -> PathBuf {
@@ -68,11 +69,11 @@ fn vertical_rays_land_on_the_terrain_height() {
 }
 
 #[test]
-fn every_cloud_re_reads_and_its_truth_puts_it_on_the_ground() {
+fn every_cloud_re_reads_and_its_truth_puts_it_on_the_true_map() {
     let (dir, report) = small();
     let m = manifest(dir);
     let gt: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("ground_truth.json")).unwrap()).unwrap();
-    let scene = Scene::new();
+    let mut clouds = Vec::new();
     let o = &gt["site"]["origin"];
     let site = SiteFrame::new(Geodetic { lat: o["lat"].as_f64().unwrap(), lon: o["lon"].as_f64().unwrap(), h: o["h"].as_f64().unwrap() }).unwrap();
     let mut total = 0;
@@ -83,8 +84,8 @@ fn every_cloud_re_reads_and_its_truth_puts_it_on_the_ground() {
         }
         let (cloud, summary) = read_file(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(cloud.len() as u64, f["points"].as_u64().unwrap(), "{name}");
-        if name != "map.laz" {
-            total += cloud.len();
+        if name != "map.laz" && name != "uav_utm.laz" {
+            total += cloud.len(); // distinct generated points (the UTM copy repeats the UAV cloud)
         }
         // Into the true site frame.
         let pts: Vec<Point3<f64>> = match &summary.crs {
@@ -93,19 +94,26 @@ fn every_cloud_re_reads_and_its_truth_puts_it_on_the_ground() {
             None => cloud.points.clone(),
         };
         let to_site = if name == "map.laz" { Matrix4::identity() } else { matrix(&gt["clouds"][name]["to_site"]) };
-        let (mut near, mut n) = (0, 0);
-        for p in &pts {
-            let q = to_site.transform_point(p);
-            if (-30.0..=-20.0).contains(&q.x) && (-15.0..=-5.0).contains(&q.y) {
-                n += 1;
-                if (q.z - scene.terrain.height(q.x, q.y).unwrap()).abs() < 0.1 {
-                    near += 1;
-                }
-            }
+        clouds.push((name.to_string(), pts.iter().map(|p| to_site.transform_point(p)).collect::<Vec<_>>()));
+    }
+    // map.laz is the union of the true site-frame clouds thinned to 5 cm voxels: every point of a
+    // cloud put into the site frame by its truth has a map point in its own voxel (≤ 8.7 cm away).
+    // A heading error of a degree or a GPS offset of a metre moves wall and object points far more.
+    let map = &clouds.iter().find(|c| c.0 == "map.laz").unwrap().1;
+    let tree = KdTree::new(map);
+    for (name, pts) in clouds.iter().filter(|c| c.0 != "map.laz") {
+        let sample: Vec<_> = pts.iter().step_by(20).collect();
+        let near = sample.iter().filter(|p| tree.nearest_within(p, 0.09).is_some()).count();
+        let frac = near as f64 / sample.len() as f64;
+        assert!(frac > 0.995, "{name}: only {frac:.4} of its points are on the true map");
+        // And the wrong truth (identity) would not pass: the check can fail.
+        if name.starts_with("tls") {
+            let off = sample.iter().filter(|p| {
+                let q = Point3::new(p.x + 1.0, p.y, p.z);
+                tree.nearest_within(&q, 0.09).is_some()
+            });
+            assert!((off.count() as f64 / sample.len() as f64) < 0.9, "{name}: a 1 m shift still matches the map");
         }
-        assert!(n > 50, "{name}: only {n} points on the reference ground patch");
-        let frac = near as f64 / n as f64;
-        assert!(frac > 0.97, "{name}: {frac:.3} of the ground-patch points lie within 10 cm of the terrain");
     }
     assert!(total <= 1_500_000, "small scale has {total} points");
     assert_eq!(report.uav_points + report.tls_points.iter().sum::<usize>(), total);
