@@ -2,16 +2,14 @@
 //! sure a demo site with a point cloud exists, pushed through the same HTTP handlers a user's upload
 //! goes through.
 //!
-//! The cloud is a small procedural terrain until the synthetic construction-site generator lands;
-//! the demo then switches to it.
+//! The site is the synthetic construction site (`sitetwin synth`, scale small, seed 1), generated once
+//! into the data directory; its georeferenced UAV and TLS clouds are uploaded like a user's.
 
 use std::path::PathBuf;
 
 use axum::body::Body;
 use axum::http::Request;
 use http_body_util::BodyExt;
-use nalgebra::Point3;
-use sitetwin_registration::PointCloud;
 use tower::ServiceExt;
 
 use super::CliError;
@@ -74,7 +72,8 @@ async fn seed(state: &AppState) -> Result<(), CliError> {
     let site_id = match existing {
         Some(id) => id,
         None => {
-            let body = serde_json::json!({"name": DEMO_SITE, "origin": {"lat": 37.459, "lon": 126.952, "h": 45.0}});
+            let o = crate::synth::frames::ORIGIN;
+            let body = serde_json::json!({"name": DEMO_SITE, "origin": {"lat": o.lat, "lon": o.lon, "h": o.h}});
             let (status, site) = call(state, json_request("POST", "/api/v1/sites", body)).await?;
             if status != 201 {
                 return Err(CliError::Failed(format!("creating the demo site failed: {site}")));
@@ -86,38 +85,37 @@ async fn seed(state: &AppState) -> Result<(), CliError> {
     if clouds.as_array().is_some_and(|a| !a.is_empty()) {
         return Ok(());
     }
-    let path: PathBuf = state.files.tmp_dir().join("demo-terrain.ply");
-    let cloud = terrain();
-    let write_path = path.clone();
-    tokio::task::spawn_blocking(move || sitetwin_registration::io::write_ply(&write_path, &cloud, true))
-        .await
-        .map_err(|e| CliError::Failed(e.to_string()))?
-        .map_err(|e| CliError::Failed(format!("writing the demo cloud: {e}")))?;
-    let bytes = tokio::fs::read(&path).await.map_err(|e| CliError::Failed(e.to_string()))?;
-    let _ = tokio::fs::remove_file(&path).await;
-    let req = Request::post(format!("/api/v1/sites/{site_id}/clouds?kind=uav&name=demo-terrain")).body(Body::from(bytes)).expect("request");
-    let (status, c) = call(state, req).await?;
-    if status != 201 {
-        return Err(CliError::Failed(format!("uploading the demo cloud failed: {c}")));
+    let scenario = state.files.root().join("demo-scenario");
+    if !scenario.join("manifest.json").is_file() {
+        eprintln!("generating the demo construction site (sitetwin synth --scale small --seed 1) …");
+        let out = scenario.clone();
+        tokio::task::spawn_blocking(move || crate::synth::generate(&crate::synth::SynthConfig::for_scale(crate::synth::Scale::Small), &out, false))
+            .await
+            .map_err(|e| CliError::Failed(e.to_string()))?
+            .map_err(|e| CliError::Failed(format!("generating the demo site: {e}")))?;
     }
-    eprintln!("demo site `{DEMO_SITE}` ({site_id}) has cloud {} with {} points", c["id"], c["points"]);
-    Ok(())
-}
-
-/// A 150 × 200 m terrain at 0.5 m spacing: a gentle slope, a spoil mound and an excavation pit.
-fn terrain() -> PointCloud {
-    let mut points = Vec::new();
-    let mut colors = Vec::new();
-    for i in 0..300 {
-        for j in 0..400 {
-            let (x, y) = (i as f64 * 0.5, j as f64 * 0.5);
-            let mound = 4.0 * (-((x - 40.0).powi(2) + (y - 150.0).powi(2)) / 200.0).exp();
-            let pit = -5.0 * (-((x - 100.0).powi(2) + (y - 60.0).powi(2)) / 300.0).exp();
-            let z = 0.02 * x + 0.01 * y + 0.3 * (x / 9.0).sin() * (y / 13.0).cos() + mound + pit;
-            points.push(Point3::new(x, y, z));
-            let shade = (120.0 + 20.0 * z).clamp(40.0, 230.0) as u16;
-            colors.push([shade * 257, (shade - shade / 8) * 257, (shade - shade / 4) * 257]);
+    let manifest: serde_json::Value = std::fs::read(scenario.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .ok_or_else(|| CliError::Failed(format!("{} is unreadable; delete the folder to regenerate it", scenario.display())))?;
+    let georeferenced: Vec<String> = manifest["files"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|f| f["frame"] == "UTM")
+        .filter_map(|f| f["name"].as_str().map(str::to_string))
+        .collect();
+    for name in georeferenced {
+        let path: PathBuf = scenario.join(&name);
+        let kind = if name.starts_with("uav") { "uav" } else { "tls" };
+        let bytes = tokio::fs::read(&path).await.map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))?;
+        let stem = name.trim_end_matches(".laz");
+        let req = Request::post(format!("/api/v1/sites/{site_id}/clouds?kind={kind}&name={stem}")).body(Body::from(bytes)).expect("request");
+        let (status, c) = call(state, req).await?;
+        if status != 201 {
+            return Err(CliError::Failed(format!("uploading {name} failed: {c}")));
         }
+        eprintln!("demo site `{DEMO_SITE}` ({site_id}): {kind} cloud {name}, {} points", c["points"]);
     }
-    PointCloud { points, colors: Some(colors), ..Default::default() }
+    Ok(())
 }
