@@ -42,7 +42,7 @@ pub fn stations(scene: &Scene, count: usize) -> Vec<Station> {
     let (cx, cy) = b.centre();
     let spots = [
         (cx, b.y0 - 9.0),
-        (b.x1 + 5.0, cy),
+        (b.x1 + 8.0, cy),
         (b.x0 - 9.0, cy),
         (cx, b.y1 + 8.0),
         (b.x1 + 8.0, b.y0 - 9.0),
