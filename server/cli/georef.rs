@@ -34,8 +34,9 @@ pub struct GeorefArgs {
     /// Output cloud in the site frame (`.laz` compressed, else LAS).
     #[arg(long)]
     pub out: PathBuf,
-    /// Cameras farther than this from their GPS position after the fit are outliers (metres).
-    #[arg(long, default_value_t = 5.0)]
+    /// Cameras farther than this from their GPS position after the fit are outliers (metres; see
+    /// `GeorefParams::inlier_threshold` for why 10).
+    #[arg(long, default_value_t = 10.0)]
     pub inlier_threshold: f64,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]

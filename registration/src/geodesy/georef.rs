@@ -16,7 +16,8 @@ use crate::estimation::{umeyama, Similarity};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GeorefParams {
     /// A camera is an inlier when the fitted transform puts it within this distance of its GPS
-    /// position (default 5 m: consumer GNSS is good to a few metres).
+    /// position (default 10 m: drone GNSS is good to σ ≈ 2 m horizontally and 4 m vertically, so a
+    /// 3-D residual of 5 m is ordinary and 10 m is ~2.5 σ; wild fixes are tens of metres off).
     pub inlier_threshold: f64,
     /// RANSAC iterations (default 2 000; with ≥ 70 % inliers 50 would do).
     pub iterations: usize,
@@ -26,7 +27,7 @@ pub struct GeorefParams {
 
 impl Default for GeorefParams {
     fn default() -> Self {
-        GeorefParams { inlier_threshold: 5.0, iterations: 2000, seed: 0 }
+        GeorefParams { inlier_threshold: 10.0, iterations: 2000, seed: 0 }
     }
 }
 
