@@ -79,17 +79,7 @@ pub(crate) fn open(_path: &Path, mut file: File, len: u64) -> Result<Box<dyn Poi
         gps_time: false,
     };
     let crs = reader.coordinate_metadata().map(str::trim).filter(|s| looks_like_wkt(s)).map(|s| CrsInfo::Wkt(s.to_string()));
-    let info = SourceInfo {
-        format: FMT,
-        format_version: Some(version),
-        declared_points: Some(declared),
-        attributes,
-        crs,
-        point_format: None,
-        scale: None,
-        offset: None,
-        bytes_total: len,
-    };
+    let info = SourceInfo::unquantised(FMT, Some(version), Some(declared), attributes, crs, len);
     let (tx, rx) = sync_channel(2);
     let _worker = std::thread::Builder::new().name("e57-reader".into()).spawn(move || {
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| produce(reader, attributes, &tx)));

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::Point3;
 
-use super::source::{Counted, PointSource, SourceInfo, check_finite, prepare};
+use super::source::{Counted, IntensityStorage, PointSource, SourceInfo, check_finite, intensity16, prepare};
 use super::text::{Lines, number};
 use super::{Attributes, Format, IoError};
 use crate::cloud::PointCloud;
@@ -238,17 +238,7 @@ pub(crate) fn open(mut file: File, len: u64) -> Result<Box<dyn PointSource>, IoE
         Data::Binary => "binary",
         Data::Compressed => "binary_compressed",
     };
-    let info = SourceInfo {
-        format: FMT,
-        format_version: Some(format!("{version} {data_name}")),
-        declared_points: Some(points),
-        attributes,
-        crs: None,
-        point_format: None,
-        scale: None,
-        offset: None,
-        bytes_total: len,
-    };
+    let info = SourceInfo::unquantised(FMT, Some(format!("{version} {data_name}")), Some(points), attributes, None, len);
     let start = header_bytes;
     let (body, pos) = match data {
         Data::Ascii => {
@@ -314,11 +304,12 @@ impl PcdSource {
         if let (Some(v), Some(i)) = (out.intensity.as_mut(), map.intensity) {
             let f = &fields[i];
             let x = value(i);
-            v.push(match (f.kind, f.size) {
-                (Kind::U | Kind::I, 1) => (x.clamp(0.0, 255.0) as u16) * 257,
-                (Kind::F, _) if (0.0..=1.0).contains(&x) => (x * 65535.0).round() as u16,
-                _ => x.round().clamp(0.0, 65535.0) as u16,
-            });
+            let storage = match (f.kind, f.size) {
+                (Kind::U | Kind::I, 1) => IntensityStorage::Byte,
+                (Kind::F, _) => IntensityStorage::Float,
+                _ => IntensityStorage::Wide,
+            };
+            v.push(intensity16(x, storage));
         }
     }
 }

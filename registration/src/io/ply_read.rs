@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use nalgebra::Point3;
 
 use super::ply_header::{Element, Encoding, PlyHeader, Property, Scalar, read_header};
-use super::source::{Counted, PointSource, SourceInfo, check_finite, prepare};
+use super::source::{Counted, IntensityStorage, PointSource, SourceInfo, check_finite, intensity16, prepare};
 use super::text::{Lines, Tokens, number};
 use super::{Attributes, Format, IoError};
 use crate::cloud::PointCloud;
@@ -91,17 +91,7 @@ pub(crate) fn open(mut file: File, len: u64) -> Result<Box<dyn PointSource>, IoE
         gps_time: map.gps.is_some(),
     };
     let declared = header.elements[vertex].count;
-    let info = SourceInfo {
-        format: FMT,
-        format_version: Some(header.encoding.name().to_string()),
-        declared_points: Some(declared),
-        attributes,
-        crs: None,
-        point_format: None,
-        scale: None,
-        offset: None,
-        bytes_total: len,
-    };
+    let info = SourceInfo::unquantised(FMT, Some(header.encoding.name().to_string()), Some(declared), attributes, None, len);
     let fixed = header.elements[vertex].fixed_stride().map(|stride| {
         let mut at = 0;
         let mut cols = Vec::new();
@@ -251,7 +241,7 @@ impl PlySource {
             v.push([color16(row[ix[0]], types[ix[0]]), color16(row[ix[1]], types[ix[1]]), color16(row[ix[2]], types[ix[2]])]);
         }
         if let (Some(v), Some(i)) = (out.intensity.as_mut(), map.intensity) {
-            v.push(intensity16(row[i], types[i]));
+            v.push(intensity16(row[i], intensity_storage(types[i])));
         }
         if let (Some(v), Some(i)) = (out.gps_time.as_mut(), map.gps) {
             v.push(row[i]);
@@ -288,12 +278,12 @@ pub(crate) fn color16(v: f64, ty: Scalar) -> u16 {
     }
 }
 
-/// Intensity value to 16 bits (see the module docs).
-pub(crate) fn intensity16(v: f64, ty: Scalar) -> u16 {
+/// How a PLY scalar type stores intensity.
+fn intensity_storage(ty: Scalar) -> IntensityStorage {
     match ty {
-        Scalar::U8 | Scalar::I8 => (v.clamp(0.0, 255.0) as u16) * 257,
-        Scalar::F32 | Scalar::F64 if (0.0..=1.0).contains(&v) => (v * 65535.0).round() as u16,
-        _ => v.round().clamp(0.0, 65535.0) as u16,
+        Scalar::U8 | Scalar::I8 => IntensityStorage::Byte,
+        Scalar::F32 | Scalar::F64 => IntensityStorage::Float,
+        _ => IntensityStorage::Wide,
     }
 }
 

@@ -38,6 +38,40 @@ pub struct SourceInfo {
     pub bytes_total: u64,
 }
 
+impl SourceInfo {
+    /// What a format without LAS quantisation or point formats knows (PLY, PCD, XYZ, E57).
+    pub(crate) fn unquantised(
+        format: Format,
+        format_version: Option<String>,
+        declared_points: Option<u64>,
+        attributes: Attributes,
+        crs: Option<CrsInfo>,
+        bytes_total: u64,
+    ) -> Self {
+        SourceInfo { format, format_version, declared_points, attributes, crs, point_format: None, scale: None, offset: None, bytes_total }
+    }
+}
+
+/// How a source stored an intensity value, which decides how it is widened to LAS's 16 bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum IntensityStorage {
+    /// One byte (0–255): scaled by 257 so 255 becomes 65535.
+    Byte,
+    /// Floating point: values within 0–1 are a fraction of full scale, others are taken as counts.
+    Float,
+    /// A wider integer: taken as a 16-bit count, clamped.
+    Wide,
+}
+
+/// An intensity value widened to 16 bits (the rule every reader without LAS intensity follows).
+pub(crate) fn intensity16(v: f64, storage: IntensityStorage) -> u16 {
+    match storage {
+        IntensityStorage::Byte => (v.clamp(0.0, 255.0) as u16) * 257,
+        IntensityStorage::Float if (0.0..=1.0).contains(&v) => (v * 65535.0).round() as u16,
+        _ => v.round().clamp(0.0, 65535.0) as u16,
+    }
+}
+
 /// A streaming reader of one file.
 pub trait PointSource: Send {
     /// What the header said.

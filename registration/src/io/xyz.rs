@@ -138,17 +138,7 @@ pub(crate) fn open(file: File, len: u64) -> Result<Box<dyn PointSource>, IoError
     }
     let roles = decide(header.as_deref(), &pending);
     let attributes = Attributes { intensity: roles.intensity.is_some(), rgb: roles.rgb.is_some(), normals: roles.normals.is_some(), gps_time: false };
-    let info = SourceInfo {
-        format: FMT,
-        format_version: None,
-        declared_points: None,
-        attributes,
-        crs: None,
-        point_format: None,
-        scale: None,
-        offset: None,
-        bytes_total: len,
-    };
+    let info = SourceInfo::unquantised(FMT, None, None, attributes, None, len);
     Ok(Box::new(XyzSource { info, lines, pending, roles, pos, next: 0 }))
 }
 
