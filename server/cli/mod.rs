@@ -8,15 +8,19 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod calibrate;
 pub mod convert;
 pub mod demo;
 pub mod serve;
 pub mod token;
 pub mod track;
+pub mod eval_3d;
 pub mod eval_mot;
+pub mod fuse;
 pub mod georef;
 pub mod register;
 pub mod synth;
+pub mod wildtrack;
 
 /// Why a subcommand failed; each variant maps to one exit code.
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +74,15 @@ enum Command {
     Georef(georef::GeorefArgs),
     /// Write a synthetic construction-site scenario with ground truth.
     Synth(synth::SynthArgs),
+    /// Calibrate cameras (extrinsics, optionally focal length) from their pixel↔site correspondences.
+    Calibrate(calibrate::Args),
+    /// Cameras' detections → per-camera tracks → 3D positions in the map → fused objects (offline).
+    Fuse(fuse::Args),
+    /// Score fused objects against ground truth in 3D (ATE, MOTA, IDF1 with a 1 m gate).
+    #[command(name = "eval-3d")]
+    Eval3d(eval_3d::Args),
+    /// Convert the WILDTRACK dataset into cameras.json, detections.jsonl, truth.jsonl and a ground map.
+    Wildtrack(wildtrack::Args),
 }
 
 #[derive(Debug, Parser)]
@@ -104,5 +117,9 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Register(args)) => register::run(&args),
         Some(Command::Georef(args)) => georef::run(&args),
         Some(Command::Synth(args)) => synth::run(&args),
+        Some(Command::Calibrate(args)) => calibrate::run(&args),
+        Some(Command::Fuse(args)) => fuse::run(&args),
+        Some(Command::Eval3d(args)) => eval_3d::run(&args),
+        Some(Command::Wildtrack(args)) => wildtrack::run(&args),
     }
 }

@@ -23,18 +23,25 @@
 #![deny(missing_docs)]
 
 pub mod assignment;
+pub mod backproject;
+pub mod calibration;
 pub mod camera;
 pub mod config;
+pub mod datasets;
 pub mod detection;
 pub mod error;
 pub mod foot;
+pub mod fusion;
 pub mod gmc;
+pub mod homography;
 pub mod io;
 pub mod kalman;
 pub mod matching;
+pub mod metrics3d;
 pub mod mot_metrics;
 pub mod offline;
 pub mod sequence;
+pub mod surface;
 pub mod track;
 pub mod tracker;
 

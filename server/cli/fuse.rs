@@ -1,0 +1,12 @@
+//! `sitetwin fuse` (being written).
+
+use super::CliError;
+
+/// Arguments of `sitetwin fuse`.
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+/// Runs the subcommand.
+pub fn run(_args: &Args) -> Result<(), CliError> {
+    Err(CliError::Failed("not yet written".into()))
+}
