@@ -1,6 +1,7 @@
-//! Reading and writing the tracker's files: MOTChallenge text ([`mot`]) and the DESIGN.md JSONL
-//! detections of one camera ([`jsonl`]). Parsing lives here and nowhere in the tracker, and every
-//! malformed record is an error that names the file, the line and what is wrong.
+//! Reading and writing the tracker's files: MOTChallenge text ([`mot`]), the DESIGN.md JSONL
+//! detections of one camera ([`jsonl`]) and the fused-objects / ground-truth stream ([`objects`]).
+//! Parsing lives here and nowhere in the tracker, and every malformed record is an error that names
+//! the file, the line and what is wrong.
 //!
 //! Both readers return detections grouped by frame, in increasing frame order
 //! ([`FrameDetections`]); frames without detections are simply absent (the caller decides whether to
@@ -8,6 +9,7 @@
 
 pub mod jsonl;
 pub mod mot;
+pub mod objects;
 
 use crate::detection::Detection;
 
