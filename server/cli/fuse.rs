@@ -1,12 +1,214 @@
-//! `sitetwin fuse` (being written).
+//! `sitetwin fuse`: cameras' detections → per-camera tracks → 3D positions in the map → fused
+//! objects, offline and as fast as it can.
+//!
+//! Inputs are DESIGN.md files: `cameras.json` (calibrated: every camera needs extrinsics — run
+//! `sitetwin calibrate` on one that only has correspondences), the site map in any cloud format we
+//! read (site frame), and the detections JSONL of all cameras. Output is the fused-objects JSONL,
+//! one line per distinct input timestamp (or per tick of `--step`), written atomically.
+//! `--method homography` replaces ray marching by the paper's baseline: per camera, a ground-plane
+//! homography fitted to its correspondences that lie on the map's ground.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use sitetwin_registration::io::read_file;
+use sitetwin_tracking::camera::CamerasFile;
+use sitetwin_tracking::homography::{ground_correspondences, GroundHomography};
+use sitetwin_tracking::io::jsonl;
+use sitetwin_tracking::io::objects::{FusedObject, ObjectSource, ObjectsLine};
+use sitetwin_tracking::multiview::{Cadence, CameraFrame, CameraSetup, Method, PipelineConfig, SitePipeline, Step};
+use sitetwin_tracking::surface::{SurfaceConfig, SurfaceMap};
 
 use super::CliError;
 
 /// Arguments of `sitetwin fuse`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Calibrated cameras (DESIGN.md `cameras.json`).
+    #[arg(long)]
+    pub cameras: PathBuf,
+    /// The site map (LAS/LAZ/PLY/PCD/E57/XYZ, site frame).
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Detections of all cameras (DESIGN.md JSONL).
+    #[arg(long)]
+    pub detections: PathBuf,
+    /// Where to write the fused objects (JSONL).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// raymarch (default) or homography (the paper's baseline).
+    #[arg(long, default_value = "raymarch")]
+    pub method: String,
+    /// Cameras' frame rate, when the timestamps do not give it.
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Emit a line every S seconds (t = k·S) instead of at each input timestamp.
+    #[arg(long)]
+    pub step: Option<f64>,
+    /// Tracker preset (paper, ultralytics, default).
+    #[arg(long, default_value = "default")]
+    pub preset: String,
+    /// Re-ordering window for frames out of time order, seconds.
+    #[arg(long, default_value_t = 0.2)]
+    pub latency: f64,
+    /// Ray-march hit threshold τ, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub hit_threshold: f64,
+}
+
+fn bad(e: impl std::fmt::Display) -> CliError {
+    CliError::BadInput(e.to_string())
+}
 
 /// Runs the subcommand.
-pub fn run(_args: &Args) -> Result<(), CliError> {
-    Err(CliError::Failed("not yet written".into()))
+pub fn run(args: &Args) -> Result<(), CliError> {
+    let started = Instant::now();
+    let method = match args.method.as_str() {
+        "raymarch" => Method::Raymarch,
+        "homography" => Method::Homography,
+        other => return Err(CliError::BadInput(format!("--method {other:?}: use raymarch or homography"))),
+    };
+    let cameras_text = std::fs::read_to_string(&args.cameras).map_err(|e| bad(format!("cannot read {}: {e}", args.cameras.display())))?;
+    let cameras = CamerasFile::parse(&cameras_text, &args.cameras.display().to_string()).map_err(bad)?;
+    let det_text = std::fs::read_to_string(&args.detections).map_err(|e| bad(format!("cannot read {}: {e}", args.detections.display())))?;
+    let lines = jsonl::parse_all(&det_text, &args.detections.display().to_string()).map_err(bad)?;
+    drop(det_text);
+
+    let (cloud, _) = read_file(&args.map).map_err(|e| bad(format!("{}: {e}", args.map.display())))?;
+    let surface_config = SurfaceConfig { hit_threshold: args.hit_threshold, voxel: args.hit_threshold, ..SurfaceConfig::default() };
+    let map = Arc::new(SurfaceMap::build(&cloud.points, surface_config).map_err(|e| bad(format!("{}: {e}", args.map.display())))?);
+    drop(cloud);
+    let map_built = started.elapsed();
+
+    let mut setups = Vec::new();
+    for rec in &cameras.cameras {
+        let camera = rec.camera().map_err(bad)?.ok_or_else(|| {
+            CliError::BadInput(format!("camera {:?} has no extrinsics: run `sitetwin calibrate --cameras {} --out CALIBRATED.json` first", rec.id, args.cameras.display()))
+        })?;
+        let homography = if method == Method::Homography {
+            let ground = ground_correspondences(&map, &rec.correspondences, 0.15);
+            let h = GroundHomography::fit(&rec.intrinsics, &ground).map_err(|e| bad(format!("camera {:?}: ground homography: {e}", rec.id)))?;
+            Some(h)
+        } else {
+            None
+        };
+        setups.push(CameraSetup { name: rec.id.clone(), camera, homography });
+    }
+    let index: HashMap<&str, usize> = cameras.cameras.iter().enumerate().map(|(i, c)| (c.id.as_str(), i)).collect();
+    if let Some((name, _)) = lines.iter().find(|(c, _)| !index.contains_key(c.as_str())) {
+        return Err(CliError::BadInput(format!("{}: detections for camera {name:?}, which {} does not have", args.detections.display(), args.cameras.display())));
+    }
+    if let Some((name, f)) = lines.iter().find(|(_, f)| f.t.is_none()) {
+        return Err(CliError::BadInput(format!("{}: camera {name:?} frame {} has no timestamp t (fusion needs one per frame)", args.detections.display(), f.frame)));
+    }
+    let fps = match args.fps {
+        Some(f) if f.is_finite() && f > 0.0 => f,
+        Some(f) => return Err(CliError::BadInput(format!("--fps {f} must be a positive number"))),
+        None => estimate_fps(&lines).ok_or_else(|| CliError::BadInput("cannot tell the frame rate from the timestamps; give --fps".into()))?,
+    };
+    let mut config = PipelineConfig::new(method, fps);
+    config.tracker = super::track::load_config(&args.preset, None)?;
+    config.latency = args.latency;
+    if let Some(s) = args.step {
+        config.cadence = Cadence::Fixed(s);
+    }
+    let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
+    let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
+
+    let tmp = args.out.with_extension("jsonl.partial");
+    let file = std::fs::File::create(&tmp).map_err(|e| CliError::Failed(format!("cannot write {}: {e}", tmp.display())))?;
+    let mut out = std::io::BufWriter::new(file);
+    let mut written = 0usize;
+    let mut write = |steps: Vec<Step>, out: &mut std::io::BufWriter<std::fs::File>| -> Result<(), CliError> {
+        for s in steps {
+            writeln!(out, "{}", to_line(&s, &names).to_json()).map_err(|e| CliError::Failed(format!("writing {}: {e}", tmp.display())))?;
+            written += 1;
+        }
+        Ok(())
+    };
+    let n_frames = lines.len();
+    for (name, f) in lines {
+        let frame = CameraFrame { camera: index[name.as_str()], frame: f.frame, t: f.t.unwrap_or_default(), detections: f.detections };
+        let steps = pipeline.push(frame).map_err(bad)?;
+        write(steps, &mut out)?;
+    }
+    let steps = pipeline.finish().map_err(bad)?;
+    write(steps, &mut out)?;
+    out.flush().map_err(|e| CliError::Failed(format!("writing {}: {e}", tmp.display())))?;
+    drop(out);
+    std::fs::rename(&tmp, &args.out).map_err(|e| CliError::Failed(format!("cannot move {} to {}: {e}", tmp.display(), args.out.display())))?;
+
+    let s = pipeline.stats();
+    let f = pipeline.fusion().stats();
+    let secs = started.elapsed().as_secs_f64();
+    eprintln!(
+        "fuse: {} frames of {} cameras at {fps:.2} fps, {} observations ({} degraded, {} unplaced), {} late frames; objects: {} started, {} merged, {} re-entries, {} triangulated updates; {written} lines → {}; map {:.2} s, total {secs:.2} s",
+        n_frames,
+        names.len(),
+        s.observations,
+        s.degraded,
+        s.unplaced,
+        s.late_frames,
+        f.created,
+        f.merged,
+        f.reentries,
+        f.triangulated,
+        display(&args.out),
+        map_built.as_secs_f64(),
+    );
+    Ok(())
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Median of per-camera `Δframe / Δt` over consecutive frames.
+fn estimate_fps(lines: &[(String, sitetwin_tracking::io::FrameDetections)]) -> Option<f64> {
+    let mut last: HashMap<&str, (u64, f64)> = HashMap::new();
+    let mut rates = Vec::new();
+    for (c, f) in lines {
+        let t = f.t?;
+        if let Some((frame, t0)) = last.insert(c.as_str(), (f.frame, t))
+            && f.frame > frame
+            && t > t0
+        {
+            rates.push((f.frame - frame) as f64 / (t - t0));
+        }
+    }
+    if rates.is_empty() {
+        return None;
+    }
+    rates.sort_by(f64::total_cmp);
+    let r = rates[rates.len() / 2];
+    (r.is_finite() && r > 0.0).then_some(r)
+}
+
+fn round(v: f64, q: f64) -> f64 {
+    (v * q).round() / q
+}
+
+/// A pipeline step as a DESIGN.md objects line (positions to 0.1 mm, covariances to 1e-8 m²).
+pub fn to_line(s: &Step, cameras: &[String]) -> ObjectsLine {
+    ObjectsLine {
+        t: s.t,
+        objects: s
+            .objects
+            .iter()
+            .map(|o| FusedObject {
+                id: o.id.to_string(),
+                class: o.class.clone(),
+                position: [o.position.x, o.position.y, o.position.z].map(|v| round(v, 1e4)),
+                covariance: Some([0, 1, 2].map(|r| [0, 1, 2].map(|c| round(o.covariance[(r, c)], 1e8)))),
+                velocity: Some([o.velocity.x, o.velocity.y, o.velocity.z].map(|v| round(v, 1e3))),
+                method: o.method.to_string(),
+                predicted: o.predicted,
+                degraded: o.degraded,
+                sources: o.sources.iter().map(|&(c, track)| ObjectSource { camera: cameras.get(c).cloned().unwrap_or_default(), track }).collect(),
+            })
+            .collect(),
+    }
 }

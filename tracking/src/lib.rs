@@ -39,6 +39,7 @@ pub mod kalman;
 pub mod matching;
 pub mod metrics3d;
 pub mod mot_metrics;
+pub mod multiview;
 pub mod offline;
 pub mod sequence;
 pub mod surface;

@@ -12,7 +12,7 @@
 //!
 //! Only the tracker changes states; users read them.
 
-use crate::detection::{BBox, Detection};
+use crate::detection::{BBox, COCO17_KEYPOINTS, Detection, Keypoint};
 use crate::foot::{FootConfig, FootSource, FootState};
 use crate::kalman::{Covariance, KalmanXywh, Mean, Measurement};
 
@@ -47,6 +47,7 @@ pub struct Track {
     pub(crate) feature: Option<Vec<f32>>,
     pub(crate) foot: FootState,
     pub(crate) last_det: BBox,
+    pub(crate) last_keypoints: Option<Box<[Keypoint; COCO17_KEYPOINTS]>>,
 }
 
 /// Measurement `[cx, cy, w, h]` of a detection.
@@ -87,6 +88,7 @@ impl Track {
             feature: det.embedding.as_deref().and_then(normalised),
             foot: FootState::new(foot, det),
             last_det: det.bbox,
+            last_keypoints: det.keypoints.clone(),
         }
     }
 
@@ -134,6 +136,7 @@ impl Track {
             }
         }
         self.last_det = det.bbox;
+        self.last_keypoints.clone_from(&det.keypoints);
         self.score = det.score;
         self.last_frame = frame;
         if det.class.is_some() {
@@ -154,6 +157,12 @@ impl Track {
             };
         }
         self.foot.update(&cfg.foot, det);
+    }
+
+    /// The COCO-17 keypoints of the last matched detection, when it had them (the 3D stage reads
+    /// their confidences to tell a hidden foot from a visible one).
+    pub fn keypoints(&self) -> Option<&[Keypoint; COCO17_KEYPOINTS]> {
+        self.last_keypoints.as_deref()
     }
 
     /// Track id, unique within its tracker, starting at 1.

@@ -1,1 +1,442 @@
-//! (being written)
+//! Multi-view fusion: every camera's tracks of one site become one set of objects, each with one
+//! global identity, one position and its uncertainty.
+//!
+//! The paper's rules are the starting point: a new camera track joins the nearest existing object
+//! within a gate or starts a new one; several cameras' views are combined; when every camera loses an
+//! object it is predicted from its recent motion. Here:
+//! - each object has a 3D constant-velocity filter ([`filter`]) updated with every camera's
+//!   back-projected position and *its* covariance, so a grazing or degraded view counts for little;
+//! - each camera frame is one association step ([`associate`]): its observations against all objects
+//!   by Mahalanobis distance, one-to-one within the camera, solved globally;
+//! - a camera track is bound to an object by evidence over several frames ([`binding`]), and the
+//!   binding makes that pairing cheaper next time: identities hold when people meet and part;
+//! - when other cameras saw the object within the synchronisation window, the rays are intersected
+//!   ([`triangulate`]) and combined with the map hit (covariance intersection, since they share pixels);
+//! - duplicates (one person started twice from two cameras) merge once they have stayed together and
+//!   were never seen apart by one camera ([`merge`]);
+//! - objects that leave every view coast on their filter (velocity decaying), are reported as
+//!   `predicted`, and an object re-entering within `max_lost` seconds gets its id back when position,
+//!   time and appearance agree.
+//!
+//! Frames must come in time order (see [`sync`] for a bounded re-ordering buffer); a frame older
+//! than an object's state is fused without prediction.
+
+pub mod associate;
+pub mod binding;
+pub mod filter;
+pub mod merge;
+pub mod object;
+pub mod sync;
+pub mod triangulate;
+
+use std::collections::HashMap;
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use crate::backproject::GroundPoint;
+use crate::error::{Result, TrackingError};
+use crate::io::objects::method;
+use binding::Binding;
+use object::{Family, Object};
+use triangulate::WeightedRay;
+
+/// Fusion parameters. `Default` gives the values below.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionConfig {
+    /// Horizontal white-acceleration density for people, m²/s³. Default 1.0.
+    pub person_accel: f64,
+    /// For machines. Default 0.3.
+    pub machine_accel: f64,
+    /// Vertical (terrain following) density. Default 0.1.
+    pub vertical_accel: f64,
+    /// Velocity prior std of a new object, m/s. Default 1.5.
+    pub speed_std: f64,
+    /// An object not updated for this long coasts with decaying velocity, s. Default 0.5.
+    pub coast_after: f64,
+    /// Velocity decay time constant while coasting, s. Default 1.5.
+    pub velocity_tau: f64,
+    /// Squared Mahalanobis gate (3 dof, 99.9 %). Default 16.3.
+    pub gate_chi2: f64,
+    /// Euclidean gate for people, m (grows with coasting time at `max_speed`). Default 2.0.
+    pub person_gate: f64,
+    /// Euclidean gate for machines, m. Default 5.0.
+    pub machine_gate: f64,
+    /// Fastest plausible speed, m/s, for the growth of the gate while an object is unseen. Default 2.0.
+    pub max_speed: f64,
+    /// Cost bonus for the object a camera track is bound to (and penalty for others). Default 8.
+    pub binding_weight: f64,
+    /// Cost per second since an object was last seen (fresh objects win ties). Default 1.
+    pub staleness_cost: f64,
+    /// Cost weight of the appearance's cosine distance. Default 10.
+    pub appearance_weight: f64,
+    /// Observations before an object is confirmed (shown). Default 3.
+    pub confirm_hits: u32,
+    /// A tentative object not updated for this long is dropped, s. Default 1.0.
+    pub tentative_timeout: f64,
+    /// A confirmed object not updated for this long is still reported (as predicted), s. Default 2.0.
+    pub report_coast: f64,
+    /// An object not updated for this long is reported as `predicted`, s. Default 0.25.
+    pub predicted_after: f64,
+    /// Confirmed objects are kept for re-entry this long after they were last seen, s. Default 30.
+    pub max_lost: f64,
+    /// Rays within this time of each other are intersected, s. Default 0.06.
+    pub sync_window: f64,
+    /// Minimum angle between rays to triangulate, degrees. Default 10.
+    pub min_triangulation_angle_deg: f64,
+    /// Two people closer than this for `merge_frames` steps and never seen apart merge, m. Default 0.5.
+    pub merge_distance: f64,
+    /// Steps of closeness before a merge. Default 8.
+    pub merge_frames: u32,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            person_accel: 1.0,
+            machine_accel: 0.3,
+            vertical_accel: 0.1,
+            speed_std: 1.5,
+            coast_after: 0.5,
+            velocity_tau: 1.5,
+            gate_chi2: 16.3,
+            person_gate: 2.0,
+            machine_gate: 5.0,
+            max_speed: 2.0,
+            binding_weight: 8.0,
+            staleness_cost: 1.0,
+            appearance_weight: 10.0,
+            confirm_hits: 3,
+            tentative_timeout: 1.0,
+            report_coast: 2.0,
+            predicted_after: 0.25,
+            max_lost: 30.0,
+            sync_window: 0.06,
+            min_triangulation_angle_deg: 10.0,
+            merge_distance: 0.5,
+            merge_frames: 8,
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
+    /// annotations need longer windows than 10 fps video).
+    pub fn for_frame_period(mut self, period: f64) -> Self {
+        if period.is_finite() && period > 0.0 {
+            self.predicted_after = self.predicted_after.max(1.5 * period);
+            self.coast_after = self.coast_after.max(2.5 * period);
+            self.tentative_timeout = self.tentative_timeout.max(3.0 * period);
+            self.report_coast = self.report_coast.max(4.0 * period);
+            self.sync_window = 0.6 * period;
+        }
+        self
+    }
+
+    /// Checks every value is finite and in range.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("person_accel", self.person_accel),
+            ("machine_accel", self.machine_accel),
+            ("vertical_accel", self.vertical_accel),
+            ("speed_std", self.speed_std),
+            ("velocity_tau", self.velocity_tau),
+            ("gate_chi2", self.gate_chi2),
+            ("person_gate", self.person_gate),
+            ("machine_gate", self.machine_gate),
+            ("max_speed", self.max_speed),
+            ("tentative_timeout", self.tentative_timeout),
+            ("report_coast", self.report_coast),
+            ("predicted_after", self.predicted_after),
+            ("max_lost", self.max_lost),
+            ("merge_distance", self.merge_distance),
+        ];
+        for (n, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and > 0")));
+            }
+        }
+        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and ≥ 0")));
+            }
+        }
+        if self.confirm_hits == 0 {
+            return Err(TrackingError::Config("fusion.confirm_hits must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One camera track's back-projected position at one frame.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    /// Camera index (the caller's numbering).
+    pub camera: usize,
+    /// The camera tracker's track id.
+    pub track: u64,
+    /// Class name.
+    pub class: String,
+    /// The back-projection.
+    pub point: GroundPoint,
+    /// Appearance embedding, when the detector gives one.
+    pub embedding: Option<Vec<f32>>,
+}
+
+/// An object as reported at one time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectEstimate {
+    /// Global id.
+    pub id: u64,
+    /// Class name.
+    pub class: String,
+    /// Ground contact point, site frame.
+    pub position: Point3<f64>,
+    /// Its covariance, m².
+    pub covariance: Matrix3<f64>,
+    /// Velocity, m/s.
+    pub velocity: Vector3<f64>,
+    /// See [`crate::io::objects::method`].
+    pub method: &'static str,
+    /// No camera saw it lately.
+    pub predicted: bool,
+    /// Only degraded positions lately.
+    pub degraded: bool,
+    /// `(camera, track)` that saw it lately.
+    pub sources: Vec<(usize, u64)>,
+}
+
+/// Counters of what fusion did, for reports and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FusionStats {
+    /// Observations fused.
+    pub observations: u64,
+    /// Objects started.
+    pub created: u64,
+    /// Duplicates merged.
+    pub merged: u64,
+    /// Re-entries (an object unseen for over `report_coast` seen again).
+    pub reentries: u64,
+    /// Updates that used triangulated rays.
+    pub triangulated: u64,
+    /// Camera-track bindings made or changed.
+    pub rebinds: u64,
+}
+
+/// The per-site object store.
+#[derive(Debug, Clone)]
+pub struct Fusion {
+    config: FusionConfig,
+    objects: Vec<Object>,
+    bindings: HashMap<(usize, u64), Binding>,
+    /// Object pairs seen apart by one camera in one frame: never merged.
+    distinct: std::collections::HashSet<(u64, u64)>,
+    close: HashMap<(u64, u64), u32>,
+    next_id: u64,
+    stats: FusionStats,
+}
+
+impl Fusion {
+    /// An empty store.
+    pub fn new(config: FusionConfig) -> Result<Fusion> {
+        config.validate()?;
+        Ok(Fusion { config, objects: Vec::new(), bindings: HashMap::new(), distinct: Default::default(), close: HashMap::new(), next_id: 1, stats: FusionStats::default() })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FusionConfig {
+        &self.config
+    }
+
+    /// What fusion did so far.
+    pub fn stats(&self) -> FusionStats {
+        self.stats
+    }
+
+    /// Fuses the observations of one camera frame taken at `t`.
+    pub fn update(&mut self, camera: usize, t: f64, observations: &[Observation]) {
+        if !t.is_finite() {
+            return;
+        }
+        let cfg = self.config;
+        for o in &mut self.objects {
+            let tau = if t - o.last_seen > cfg.coast_after { cfg.velocity_tau } else { f64::INFINITY };
+            let q = if o.family == Family::Person { cfg.person_accel } else { cfg.machine_accel };
+            o.filter = o.filter.predicted(t, q, cfg.vertical_accel, tau);
+        }
+        let valid: Vec<&Observation> = observations.iter().filter(|o| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite())).collect();
+        let matches = associate::associate(&cfg, &self.objects, &self.bindings, camera, t, &valid);
+        let mut used = vec![false; valid.len()];
+        let mut matched_objects = Vec::new();
+        for (i, j) in matches {
+            used[i] = true;
+            matched_objects.push(self.objects[j].id);
+            self.fuse_into(j, camera, t, valid[i]);
+        }
+        for (i, obs) in valid.iter().enumerate() {
+            if !used[i] {
+                let id = self.next_id;
+                self.next_id += 1;
+                let mut o = Object::new(id, &obs.class, t, &obs.point.position, &obs.point.covariance, cfg.speed_std);
+                o.last_method = obs.point.method;
+                if obs.point.degraded.is_none() {
+                    o.last_good = t;
+                }
+                o.recent.push((camera, obs.track, t));
+                if let Some(e) = &obs.embedding {
+                    o.saw_appearance(e, 0.9);
+                }
+                self.objects.push(o);
+                self.stats.created += 1;
+                matched_objects.push(id);
+                self.bind(camera, obs.track, id);
+            }
+        }
+        self.stats.observations += valid.len() as u64;
+        for (a, &ida) in matched_objects.iter().enumerate() {
+            for &idb in &matched_objects[a + 1..] {
+                self.distinct.insert((ida.min(idb), ida.max(idb)));
+            }
+        }
+        self.expire(t);
+        merge::merge_duplicates(self, t);
+    }
+
+    fn bind(&mut self, camera: usize, track: u64, object: u64) {
+        if self.bindings.entry((camera, track)).or_default().assigned(object) {
+            self.stats.rebinds += 1;
+        }
+    }
+
+    fn fuse_into(&mut self, j: usize, camera: usize, t: f64, obs: &Observation) {
+        let cfg = self.config;
+        let o = &mut self.objects[j];
+        if t - o.last_seen > cfg.report_coast && o.confirmed {
+            self.stats.reentries += 1;
+        }
+        let (mut z, mut r, mut how) = (obs.point.position, obs.point.covariance, obs.point.method);
+        if let Some((origin, direction)) = obs.point.ray {
+            o.saw_ray(camera, t, WeightedRay { origin, direction, std: obs.point.ray_std });
+            let rays = o.rays_at(t, cfg.sync_window, &o.filter.velocity());
+            if let Some((x, a_inv)) = triangulate::triangulate(&rays, cfg.min_triangulation_angle_deg.to_radians()) {
+                // Covariance intersection with ω = ½: consistent whatever the correlation of the two
+                // estimates (they share this camera's pixel).
+                if let (Some(ri), Some(ai)) = (r.try_inverse(), a_inv.try_inverse()) {
+                    let info = (ri + ai) * 0.5;
+                    if let Some(rc) = info.try_inverse() {
+                        z = Point3::from(rc * (ri * z.coords + ai * x.coords) * 0.5);
+                        if a_inv.trace() < r.trace() {
+                            how = method::TRIANGULATED;
+                            self.stats.triangulated += 1;
+                        }
+                        r = rc;
+                    }
+                }
+            }
+        }
+        o.filter.update(&z, &r);
+        o.hits += 1;
+        if o.hits >= cfg.confirm_hits {
+            o.confirmed = true;
+        }
+        o.last_seen = t;
+        if obs.point.degraded.is_none() {
+            o.last_good = t;
+        }
+        o.last_method = how;
+        o.saw_class(&obs.class);
+        if let Some(e) = &obs.embedding {
+            o.saw_appearance(e, 0.9);
+        }
+        o.recent.retain(|s| t - s.2 <= cfg.predicted_after && !(s.0 == camera && s.1 == obs.track));
+        o.recent.push((camera, obs.track, t));
+        let id = o.id;
+        self.bind(camera, obs.track, id);
+    }
+
+    fn expire(&mut self, t: f64) {
+        let cfg = self.config;
+        let gone: Vec<u64> = self
+            .objects
+            .iter()
+            .filter(|o| if o.confirmed { t - o.last_seen > cfg.max_lost } else { t - o.last_seen > cfg.tentative_timeout })
+            .map(|o| o.id)
+            .collect();
+        if gone.is_empty() {
+            return;
+        }
+        self.objects.retain(|o| !gone.contains(&o.id));
+        for id in gone {
+            self.forget(id, None);
+        }
+    }
+
+    /// Drops every reference to object `id`, handing camera-track evidence to `to`.
+    pub(crate) fn forget(&mut self, id: u64, to: Option<u64>) {
+        for b in self.bindings.values_mut() {
+            b.rename(id, to);
+        }
+        self.distinct.retain(|p| p.0 != id && p.1 != id);
+        self.close.retain(|p, _| p.0 != id && p.1 != id);
+    }
+
+    /// Forgets the bindings of camera tracks that ended (the tracker removed them).
+    pub fn tracks_ended(&mut self, camera: usize, tracks: &[u64]) {
+        for t in tracks {
+            self.bindings.remove(&(camera, *t));
+        }
+    }
+
+    /// Every confirmed object considered present at `t` (predicted to `t`, without changing state).
+    pub fn present(&self, t: f64) -> Vec<ObjectEstimate> {
+        let cfg = self.config;
+        let mut out: Vec<ObjectEstimate> = self
+            .objects
+            .iter()
+            .filter(|o| o.confirmed && t - o.last_seen <= cfg.report_coast)
+            .map(|o| {
+                let tau = if t - o.last_seen > cfg.coast_after { cfg.velocity_tau } else { f64::INFINITY };
+                let q = if o.family == Family::Person { cfg.person_accel } else { cfg.machine_accel };
+                let f = o.filter.predicted(t, q, cfg.vertical_accel, tau);
+                let predicted = t - o.last_seen > cfg.predicted_after;
+                ObjectEstimate {
+                    id: o.id,
+                    class: o.class().to_string(),
+                    position: f.position(),
+                    covariance: f.position_covariance(),
+                    velocity: f.velocity(),
+                    method: if predicted { method::PREDICTED } else { o.last_method },
+                    predicted,
+                    degraded: !predicted && t - o.last_good > cfg.predicted_after,
+                    sources: if predicted { Vec::new() } else { o.recent.iter().filter(|s| t - s.2 <= cfg.predicted_after).map(|s| (s.0, s.1)).collect() },
+                }
+            })
+            .collect();
+        out.sort_by_key(|o| o.id);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backproject::GroundPoint;
+
+    pub(super) fn obs(camera: usize, track: u64, x: f64, y: f64) -> Observation {
+        let point = GroundPoint { position: Point3::new(x, y, 0.0), covariance: Matrix3::from_diagonal(&Vector3::new(0.01, 0.04, 0.0004)), method: method::RAYMARCH, degraded: None, ray: None, ray_std: 0.002 };
+        Observation { camera, track, class: "person".into(), point, embedding: None }
+    }
+
+    #[test]
+    fn one_walker_seen_by_two_cameras_is_one_object() {
+        let mut f = Fusion::new(FusionConfig::default()).unwrap();
+        for k in 0..50 {
+            let t = k as f64 * 0.1;
+            f.update(0, t, &[obs(0, 1, 1.2 * t, 0.0)]);
+            f.update(1, t + 0.03, &[obs(1, 5, 1.2 * (t + 0.03) + 0.05, 0.02)]);
+        }
+        let p = f.present(4.93);
+        assert_eq!(p.len(), 1, "{p:?} {:?}", f.stats());
+        assert!((p[0].position.x - 1.2 * 4.93).abs() < 0.1, "{:?}", p[0].position);
+        assert_eq!(p[0].sources.len(), 2);
+    }
+}

@@ -78,9 +78,8 @@ fn convert(d: JsonDetection, name: &str, line: usize, k: usize) -> Result<Detect
     })
 }
 
-/// Parses the JSONL text and returns the frames of `camera` (or of the only camera in the file).
-pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDetections>> {
-    let mut cameras: Vec<String> = Vec::new();
+/// Parses every line of the JSONL text: `(camera, frame)` pairs in file order (all cameras).
+pub fn parse_all(text: &str, name: &str) -> Result<Vec<(String, FrameDetections)>> {
     let mut frames: Vec<(String, FrameDetections)> = Vec::new();
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
@@ -89,15 +88,6 @@ pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDe
         }
         let l: Line = serde_json::from_str(raw)
             .map_err(|e| TrackingError::parse(name, line, e.to_string()))?;
-        if camera.is_some_and(|c| c != l.camera) {
-            if !cameras.contains(&l.camera) {
-                cameras.push(l.camera);
-            }
-            continue;
-        }
-        if !cameras.contains(&l.camera) {
-            cameras.push(l.camera.clone());
-        }
         if l.t.is_some_and(|t| !t.is_finite()) {
             return Err(TrackingError::parse(name, line, "t is not finite"));
         }
@@ -115,6 +105,18 @@ pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDe
                 detections: dets,
             },
         ));
+    }
+    Ok(frames)
+}
+
+/// Parses the JSONL text and returns the frames of `camera` (or of the only camera in the file).
+pub fn parse(text: &str, name: &str, camera: Option<&str>) -> Result<Vec<FrameDetections>> {
+    let frames = parse_all(text, name)?;
+    let mut cameras: Vec<String> = Vec::new();
+    for (c, _) in &frames {
+        if !cameras.contains(c) {
+            cameras.push(c.clone());
+        }
     }
     let chosen = match camera {
         Some(c) => {

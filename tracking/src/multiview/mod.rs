@@ -1,0 +1,303 @@
+//! The whole 3D stage for one site, camera frames in, fused objects out: per camera a BoT-SORT
+//! tracker, each confirmed track's foot point back-projected onto the ground model, and one
+//! [`Fusion`] store for all cameras, fed in timestamp order through a bounded re-ordering window.
+//!
+//! The same pipeline runs offline (`sitetwin fuse` pushes a whole file, then [`SitePipeline::finish`])
+//! and live (a server pushes frames as they arrive). Output is a [`Step`] per distinct input
+//! timestamp, or per tick of a fixed clock ([`Cadence`]): every object considered present then.
+
+use std::sync::Arc;
+
+use crate::backproject::{backproject, BackprojectConfig, FootObservation, Ground};
+use crate::camera::Camera;
+use crate::detection::Detection;
+use crate::error::{Result, TrackingError};
+use crate::fusion::sync::ReorderBuffer;
+use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation};
+use crate::homography::GroundHomography;
+use crate::surface::SurfaceMap;
+use crate::{Lifecycle, Tracker, TrackerConfig};
+
+/// How positions are found on the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Ray marching into the site map (default).
+    Raymarch,
+    /// The paper's baseline: a ground-plane homography per camera.
+    Homography,
+}
+
+/// When a [`Step`] is emitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cadence {
+    /// At each distinct input timestamp, carrying it.
+    PerTimestamp,
+    /// At `t = k · step`.
+    Fixed(f64),
+}
+
+/// One camera of the site.
+pub struct CameraSetup {
+    /// Its name (`id` in `cameras.json`).
+    pub name: String,
+    /// Calibrated model.
+    pub camera: Camera,
+    /// Its ground homography, for [`Method::Homography`].
+    pub homography: Option<GroundHomography>,
+}
+
+/// One frame of one camera.
+#[derive(Debug, Clone)]
+pub struct CameraFrame {
+    /// Index into the pipeline's cameras.
+    pub camera: usize,
+    /// The camera's own frame number (gaps are fed to its tracker as empty frames).
+    pub frame: u64,
+    /// Timestamp, site clock, seconds.
+    pub t: f64,
+    /// The detections.
+    pub detections: Vec<Detection>,
+}
+
+/// Objects present at one time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// Time, seconds.
+    pub t: f64,
+    /// The objects.
+    pub objects: Vec<ObjectEstimate>,
+}
+
+/// Counters for reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PipelineStats {
+    /// Frames processed.
+    pub frames: u64,
+    /// Frames that arrived after a later frame had been fused.
+    pub late_frames: u64,
+    /// Observations given to fusion.
+    pub observations: u64,
+    /// Of which degraded.
+    pub degraded: u64,
+    /// Confirmed tracks whose foot point could not be placed (ray left the map, no fallback).
+    pub unplaced: u64,
+}
+
+struct CameraStage {
+    setup: CameraSetup,
+    tracker: Tracker,
+    last_frame: Option<u64>,
+}
+
+/// Largest frame-number gap filled with empty frames (a camera that was off for longer simply
+/// restarts its tracks' clock).
+const MAX_GAP_FRAMES: u64 = 300;
+
+/// See the module docs.
+pub struct SitePipeline {
+    cameras: Vec<CameraStage>,
+    map: Option<Arc<SurfaceMap>>,
+    method: Method,
+    backproject: BackprojectConfig,
+    fusion: Fusion,
+    buffer: ReorderBuffer<CameraFrame>,
+    cadence: Cadence,
+    pending_t: Option<f64>,
+    next_tick: Option<f64>,
+    stats: PipelineStats,
+}
+
+/// Everything a pipeline needs besides its cameras.
+#[derive(Debug, Clone)]
+pub struct PipelineConfig {
+    /// Ground model.
+    pub method: Method,
+    /// Per-camera tracker.
+    pub tracker: TrackerConfig,
+    /// Cameras' frame rate (for the tracker's frame-based windows).
+    pub fps: f64,
+    /// Back-projection.
+    pub backproject: BackprojectConfig,
+    /// Fusion.
+    pub fusion: FusionConfig,
+    /// Re-ordering window, seconds of timestamps. Default in [`PipelineConfig::new`]: 0.2.
+    pub latency: f64,
+    /// Output cadence.
+    pub cadence: Cadence,
+}
+
+impl PipelineConfig {
+    /// Defaults for cameras at `fps`.
+    pub fn new(method: Method, fps: f64) -> Self {
+        PipelineConfig {
+            method,
+            tracker: TrackerConfig::default(),
+            fps,
+            backproject: BackprojectConfig::default(),
+            fusion: FusionConfig::default().for_frame_period(1.0 / fps),
+            latency: 0.2,
+            cadence: Cadence::PerTimestamp,
+        }
+    }
+}
+
+impl SitePipeline {
+    /// A pipeline over `cameras`. [`Method::Raymarch`] needs `map`; [`Method::Homography`] needs
+    /// every camera's homography.
+    pub fn new(cameras: Vec<CameraSetup>, map: Option<Arc<SurfaceMap>>, config: PipelineConfig) -> Result<SitePipeline> {
+        if cameras.is_empty() {
+            return Err(TrackingError::Input("no cameras".into()));
+        }
+        if !(config.fps.is_finite() && config.fps > 0.0) {
+            return Err(TrackingError::Input(format!("frame rate {} must be a positive number", config.fps)));
+        }
+        if let Cadence::Fixed(s) = config.cadence
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(TrackingError::Input(format!("fixed step {s} must be a positive number of seconds")));
+        }
+        match config.method {
+            Method::Raymarch if map.is_none() => return Err(TrackingError::Input("ray marching needs a site map".into())),
+            Method::Homography => {
+                if let Some(c) = cameras.iter().find(|c| c.homography.is_none()) {
+                    return Err(TrackingError::Input(format!("camera {:?} has no ground homography", c.name)));
+                }
+            }
+            _ => {}
+        }
+        let stages = cameras
+            .into_iter()
+            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None }))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(SitePipeline {
+            cameras: stages,
+            map,
+            method: config.method,
+            backproject: config.backproject,
+            fusion: Fusion::new(config.fusion)?,
+            buffer: ReorderBuffer::new(config.latency),
+            cadence: config.cadence,
+            pending_t: None,
+            next_tick: None,
+            stats: PipelineStats::default(),
+        })
+    }
+
+    /// Camera names, by index.
+    pub fn camera_names(&self) -> Vec<&str> {
+        self.cameras.iter().map(|c| c.setup.name.as_str()).collect()
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> PipelineStats {
+        self.stats
+    }
+
+    /// The fusion store (for its counters).
+    pub fn fusion(&self) -> &Fusion {
+        &self.fusion
+    }
+
+    /// Adds a frame; returns the steps that are complete now. A frame for an unknown camera or with
+    /// a bad timestamp is an error and changes nothing.
+    pub fn push(&mut self, frame: CameraFrame) -> Result<Vec<Step>> {
+        if frame.camera >= self.cameras.len() {
+            return Err(TrackingError::Input(format!("frame for camera index {} of {}", frame.camera, self.cameras.len())));
+        }
+        let Some(released) = self.buffer.push(frame.t, frame) else {
+            return Err(TrackingError::Input("frame timestamp is not a finite number".into()));
+        };
+        let mut steps = Vec::new();
+        for r in released {
+            if r.late {
+                self.stats.late_frames += 1;
+            }
+            self.process(r.item, r.late, &mut steps)?;
+        }
+        Ok(steps)
+    }
+
+    /// End of input: releases and processes what is held, and emits the last step.
+    pub fn finish(&mut self) -> Result<Vec<Step>> {
+        let mut steps = Vec::new();
+        for r in self.buffer.flush() {
+            self.process(r.item, false, &mut steps)?;
+        }
+        if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
+            steps.push(Step { t, objects: self.fusion.present(t) });
+        }
+        Ok(steps)
+    }
+
+    fn process(&mut self, frame: CameraFrame, late: bool, steps: &mut Vec<Step>) -> Result<()> {
+        let t = frame.t;
+        if !late {
+            match self.cadence {
+                Cadence::PerTimestamp => {
+                    if let Some(p) = self.pending_t
+                        && p != t
+                    {
+                        steps.push(Step { t: p, objects: self.fusion.present(p) });
+                    }
+                    self.pending_t = Some(t);
+                }
+                Cadence::Fixed(s) => {
+                    let mut tick = self.next_tick.unwrap_or_else(|| (t / s).ceil() * s);
+                    while tick < t {
+                        steps.push(Step { t: tick, objects: self.fusion.present(tick) });
+                        tick += s;
+                    }
+                    self.next_tick = Some(tick);
+                }
+            }
+        }
+        let observations = self.observe(&frame)?;
+        self.stats.frames += 1;
+        self.stats.observations += observations.len() as u64;
+        self.stats.degraded += observations.iter().filter(|o| o.point.degraded.is_some()).count() as u64;
+        self.fusion.update(frame.camera, t, &observations);
+        let ended: Vec<u64> = self.cameras[frame.camera].tracker.tracks().filter(|k| k.state() == Lifecycle::Removed).map(|k| k.id()).collect();
+        self.fusion.tracks_ended(frame.camera, &ended);
+        Ok(())
+    }
+
+    /// Runs the camera's tracker on the frame and back-projects its confirmed, updated tracks.
+    fn observe(&mut self, frame: &CameraFrame) -> Result<Vec<Observation>> {
+        let stage = &mut self.cameras[frame.camera];
+        if let Some(last) = stage.last_frame {
+            if frame.frame <= last {
+                // A repeated or older frame of this camera: its tracker cannot go back in time.
+                return Ok(Vec::new());
+            }
+            for _ in 0..(frame.frame - last - 1).min(MAX_GAP_FRAMES) {
+                stage.tracker.update(&[], None)?;
+            }
+        }
+        stage.last_frame = Some(frame.frame);
+        stage.tracker.update(&frame.detections, None)?;
+        let now = stage.tracker.frame();
+        let mut out = Vec::new();
+        for track in stage.tracker.confirmed().filter(|k| k.last_frame() == now) {
+            let class = track.class().unwrap_or("person");
+            let [[a, b], [c, d]] = track.foot_covariance();
+            let obs = FootObservation {
+                pixel: track.foot_point(),
+                pixel_cov: nalgebra::Matrix2::new(a, b, c, d),
+                source: track.foot_source(),
+                bbox: track.detection_bbox(),
+                keypoints: track.keypoints(),
+                class,
+            };
+            let ground = match (self.method, &self.map, &stage.setup.homography) {
+                (Method::Homography, _, Some(h)) => Ground::Homography(h),
+                (_, Some(m), _) => Ground::Map(m),
+                _ => continue,
+            };
+            match backproject(&stage.setup.camera, ground, &obs, &self.backproject) {
+                Some(point) => out.push(Observation { camera: frame.camera, track: track.id(), class: class.to_string(), point, embedding: track.feature().map(<[f32]>::to_vec) }),
+                None => self.stats.unplaced += 1,
+            }
+        }
+        Ok(out)
+    }
+}
