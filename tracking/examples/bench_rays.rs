@@ -1,0 +1,165 @@
+//! Rays benchmark: `cargo run --release -p sitetwin-tracking --example bench_rays -- MAP [--rays N]
+//! [--threads T] [--reference-rays M]`.
+//!
+//! Loads MAP (any format `read_file` reads, site frame), builds the [`SurfaceMap`], casts N rays
+//! (default 1 M) from eight CCTV-like origins 8–10 m above the map's ground at targets spread over
+//! the map, and prints: build time and memory, `march` rays/s (median of 5 runs, rayon over T
+//! threads), `march_reference` rays/s on the first M rays (default 10 000), their ratio, outcome
+//! counts, and how often the two paths agree (both hit within 2 cm, or the same kind of miss).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use sitetwin_tracking::surface::{RayOutcome, SurfaceConfig, SurfaceMap};
+
+struct Args {
+    map: PathBuf,
+    rays: usize,
+    threads: usize,
+    reference_rays: usize,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut it = std::env::args().skip(1);
+    let mut args = Args { map: PathBuf::new(), rays: 1_000_000, threads: 0, reference_rays: 10_000 };
+    let mut map = None;
+    while let Some(a) = it.next() {
+        let mut num = |name: &str| -> Result<usize, String> {
+            it.next().and_then(|v| v.parse().ok()).ok_or_else(|| format!("{name} needs a non-negative integer"))
+        };
+        match a.as_str() {
+            "--rays" => args.rays = num("--rays")?.max(1),
+            "--threads" => args.threads = num("--threads")?,
+            "--reference-rays" => args.reference_rays = num("--reference-rays")?,
+            _ if map.is_none() && !a.starts_with("--") => map = Some(PathBuf::from(a)),
+            _ => return Err(format!("unexpected argument {a:?}")),
+        }
+    }
+    args.map = map.ok_or("usage: bench_rays MAP [--rays N] [--threads T] [--reference-rays M]")?;
+    Ok(args)
+}
+
+/// Eight camera-like origins over the map and N rays from them at targets on its ground.
+fn rays(map: &SurfaceMap, n: usize) -> Vec<(Point3<f64>, Vector3<f64>)> {
+    let (lo, hi) = map.bounds();
+    let at = |fx: f64, fy: f64| (lo[0] + fx * (hi[0] - lo[0]), lo[1] + fy * (hi[1] - lo[1]));
+    let ground = |x: f64, y: f64| map.ground_height(x, y).unwrap_or(lo[2]);
+    let spots = [(0.2, 0.2), (0.5, 0.15), (0.8, 0.2), (0.85, 0.5), (0.8, 0.8), (0.5, 0.85), (0.2, 0.8), (0.15, 0.5)];
+    let origins: Vec<Point3<f64>> = spots
+        .iter()
+        .enumerate()
+        .map(|(k, &(fx, fy))| {
+            let (x, y) = at(fx, fy);
+            Point3::new(x, y, ground(x, y) + 8.0 + (k % 3) as f64)
+        })
+        .collect();
+    let mut s = 0x9E37_79B9_7F4A_7C15u64;
+    let mut rnd = move || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|i| {
+            let o = origins[i % origins.len()];
+            // Targets within 60 m of the camera, inside the map: where CCTV looks.
+            let (x, y) = loop {
+                let (x, y) = (o.x + (rnd() - 0.5) * 120.0, o.y + (rnd() - 0.5) * 120.0);
+                if x > lo[0] && x < hi[0] && y > lo[1] && y < hi[1] && ((x - o.x).hypot(y - o.y) > 3.0) {
+                    break (x, y);
+                }
+            };
+            (o, Point3::new(x, y, ground(x, y)) - o)
+        })
+        .collect()
+}
+
+fn count(outcomes: &[RayOutcome]) -> String {
+    let hits = outcomes.iter().filter(|o| matches!(o, RayOutcome::Hit(_))).count();
+    let left = outcomes.iter().filter(|o| matches!(o, RayOutcome::LeftMap { .. })).count();
+    format!("hit {hits}, left map {left}, other {}", outcomes.len() - hits - left)
+}
+
+fn main() {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(2);
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().expect("thread pool");
+    pool.install(|| run(&args));
+}
+
+fn run(args: &Args) {
+    let t = Instant::now();
+    let (cloud, _) = match sitetwin_registration::io::read_file(&args.map) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("{}: {e}", args.map.display());
+            std::process::exit(2);
+        }
+    };
+    println!("map {}: {} points, read in {:.2} s", args.map.display(), cloud.points.len(), t.elapsed().as_secs_f64());
+    let t = Instant::now();
+    let map = match SurfaceMap::build(&cloud.points, SurfaceConfig::default()) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(2);
+        }
+    };
+    let bytes = map.memory_bytes();
+    println!(
+        "build {:.2} s on {} threads; memory {:.1} MB = {:.1} bytes/point ({} plane cells)",
+        t.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        bytes as f64 / 1e6,
+        bytes as f64 / map.len() as f64,
+        map.plane_cells()
+    );
+    drop(cloud);
+    let rays = rays(&map, args.rays);
+    let mut times = Vec::new();
+    let mut outcomes = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        outcomes = rays.par_iter().map(|(o, d)| map.march(o, d)).collect();
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    let fast = rays.len() as f64 / times[2];
+    println!("march: {:.0} rays/s (median of 5 runs over {} rays); {}", fast, rays.len(), count(&outcomes));
+
+    let m = args.reference_rays.min(rays.len());
+    if m == 0 {
+        return;
+    }
+    let _ = map.march_reference(&rays[0].0, &rays[0].1); // builds the k-d tree outside the timing
+    let t = Instant::now();
+    let reference: Vec<RayOutcome> = rays[..m].par_iter().map(|(o, d)| map.march_reference(o, d)).collect();
+    let slow = m as f64 / t.elapsed().as_secs_f64();
+    println!("march_reference: {:.0} rays/s over {m} rays; {}", slow, count(&reference));
+    println!("ratio march / reference: {:.1}×", fast / slow);
+    let mut agree = 0;
+    let mut range_gap = Vec::new();
+    for (a, b) in outcomes[..m].iter().zip(&reference) {
+        match (a, b) {
+            (RayOutcome::Hit(a), RayOutcome::Hit(b)) => {
+                range_gap.push(b.coarse_range - a.coarse_range);
+                agree += usize::from((a.point - b.point).norm() < 0.02);
+            }
+            (a, b) => agree += usize::from(std::mem::discriminant(a) == std::mem::discriminant(b)),
+        }
+    }
+    range_gap.sort_by(f64::total_cmp);
+    let q = |f: f64| range_gap.get(((range_gap.len() as f64 - 1.0) * f) as usize).copied().unwrap_or(f64::NAN);
+    println!(
+        "agreement: {agree}/{m} = {:.2} % (hit points within 2 cm or same miss); coarse range lag reference − march: median {:.4} m, p99 {:.4} m",
+        100.0 * agree as f64 / m as f64,
+        q(0.5),
+        q(0.99)
+    );
+}

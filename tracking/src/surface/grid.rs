@@ -1,0 +1,306 @@
+//! The sparse two-level occupancy grid the fast path walks, and the map points it refines against.
+//!
+//! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds
+//! (4 bytes per brick) says which bricks hold anything, so the walk skips empty space 8 voxels at
+//! a time. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
+//! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
+//! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
+//! keep those points, sorted by voxel (a 513-entry offset table) and quantised to 16 bits per axis
+//! relative to the brick corner (resolution `8·voxel / 65535`, 12 µm at the default 0.1 m), so the
+//! exact test in a set voxel reads only the few points of the voxels within τ of it.
+//!
+//! Memory: 6 bytes per point, 72 bytes per non-empty brick, 1026 bytes per brick with points and
+//! 4 bytes per brick of the bounds; [`Grid::memory_bytes`] adds them up. A brick may hold at most
+//! 65 535 points (the map should be thinned; at 0.05 m a surface brick holds a few hundred).
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::error::{Result, TrackingError};
+
+/// Fine voxels per brick side.
+pub(crate) const BRICK: i64 = 8;
+const EMPTY: u32 = u32::MAX;
+/// Largest coarse index we allocate (bricks over the bounds): 4 GiB of index would be absurd.
+const MAX_BRICKS: usize = 1 << 29;
+
+/// One non-empty brick.
+#[derive(Clone)]
+pub(crate) struct Brick {
+    bits: [u64; 8],
+    first_point: u32,
+    /// Index into `Grid::tables`, or `EMPTY` when the brick holds no points (only dilation).
+    table: u32,
+}
+
+/// See the module docs.
+pub(crate) struct Grid {
+    /// Site coordinates of the grid's minimum corner; every other coordinate here is relative to it.
+    pub origin: Vector3<f64>,
+    pub voxel: f64,
+    /// Voxels within this many voxels of a set voxel can hold a point within τ of it.
+    pub reach: i64,
+    /// Size in fine voxels (multiples of [`BRICK`]).
+    pub dims: [i64; 3],
+    bdims: [i64; 3],
+    coarse: Vec<u32>,
+    bricks: Vec<Brick>,
+    tables: Vec<[u16; 513]>,
+    points: Vec<[u16; 3]>,
+    quantum: f64,
+}
+
+impl Grid {
+    /// Builds the grid over `points` (site frame; finite, non-empty: checked by the caller), with
+    /// its corner `margin` below the points' minimum.
+    pub fn build(points: &[Point3<f64>], tau: f64, voxel: f64, min: [f64; 3], max: [f64; 3]) -> Result<Grid> {
+        let margin = tau + voxel;
+        let origin = Vector3::new(min[0] - margin, min[1] - margin, min[2] - margin);
+        let mut dims = [0i64; 3];
+        for i in 0..3 {
+            let n = ((max[i] - min[i] + 2.0 * margin) / voxel).ceil() as i64 + 1;
+            dims[i] = (n + BRICK - 1) / BRICK * BRICK;
+        }
+        let bdims = [dims[0] / BRICK, dims[1] / BRICK, dims[2] / BRICK];
+        let n_bricks = bdims.iter().try_fold(1usize, |a, &b| a.checked_mul(b as usize)).unwrap_or(usize::MAX);
+        if n_bricks > MAX_BRICKS {
+            return Err(TrackingError::Input(format!(
+                "map bounds {:.0}×{:.0}×{:.0} m need {n_bricks} bricks of {:.2} m: too many; use a larger voxel",
+                max[0] - min[0], max[1] - min[1], max[2] - min[2], BRICK as f64 * voxel
+            )));
+        }
+        if points.len() >= EMPTY as usize {
+            return Err(TrackingError::Input(format!("{} map points: at most {} are supported", points.len(), EMPTY - 1)));
+        }
+        let brick_side = BRICK as f64 * voxel;
+        let quantum = brick_side / 65535.0;
+        let mut grid = Grid {
+            origin,
+            voxel,
+            reach: (tau / voxel).ceil() as i64,
+            dims,
+            bdims,
+            coarse: vec![EMPTY; n_bricks],
+            bricks: Vec::new(),
+            tables: Vec::new(),
+            points: Vec::new(),
+            quantum,
+        };
+
+        // Points sorted by (brick, voxel in brick).
+        let mut keyed: Vec<(u64, u32)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let v = grid.voxel_of(&(p.coords - origin));
+                (grid.key(v), i as u32)
+            })
+            .collect();
+        keyed.par_sort_unstable();
+
+        // Bricks that can receive dilated bits: every brick with points and its 26 neighbours.
+        let mut candidates: Vec<u64> = Vec::new();
+        let mut last = u64::MAX;
+        for &(k, _) in &keyed {
+            let b = k >> 9;
+            if b != last {
+                last = b;
+                let c = grid.brick_coords(b as usize);
+                for dz in -1..=1 {
+                    for dy in -1..=1 {
+                        for dx in -1..=1 {
+                            if let Some(l) = grid.brick_linear([c[0] + dx, c[1] + dy, c[2] + dz]) {
+                                candidates.push(l as u64);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        candidates.par_sort_unstable();
+        candidates.dedup();
+        for (slot, &l) in candidates.iter().enumerate() {
+            grid.coarse[l as usize] = slot as u32;
+        }
+        let bits: Vec<[AtomicU64; 8]> = (0..candidates.len()).map(|_| Default::default()).collect();
+        keyed.par_chunks(4096).for_each(|chunk| {
+            for &(_, i) in chunk {
+                grid.dilate(&(points[i as usize].coords - origin), tau, &bits);
+            }
+        });
+
+        // Keep the bricks that got a bit, with their points and offset tables.
+        let mut remap = vec![EMPTY; candidates.len()];
+        for (slot, b) in bits.iter().enumerate() {
+            let words: [u64; 8] = std::array::from_fn(|w| b[w].load(Ordering::Relaxed));
+            if words.iter().any(|&w| w != 0) {
+                remap[slot] = grid.bricks.len() as u32;
+                grid.bricks.push(Brick { bits: words, first_point: 0, table: EMPTY });
+            }
+        }
+        for &l in &candidates {
+            let c = &mut grid.coarse[l as usize];
+            *c = remap[*c as usize];
+        }
+        grid.points.reserve_exact(keyed.len());
+        let mut start = 0;
+        while start < keyed.len() {
+            let b = keyed[start].0 >> 9;
+            let end = start + keyed[start..].partition_point(|&(k, _)| k >> 9 == b);
+            if end - start > u16::MAX as usize {
+                return Err(TrackingError::Input(format!(
+                    "{} map points in one {brick_side:.2} m brick (at most 65535): thin the map first (e.g. a 0.05 m voxel filter)",
+                    end - start
+                )));
+            }
+            let corner = grid.brick_corner(b as usize);
+            let mut table = [0u16; 513];
+            for (n, &(k, i)) in keyed[start..end].iter().enumerate() {
+                table[(k & 511) as usize + 1] = (n + 1) as u16;
+                let rel = points[i as usize].coords - origin - corner;
+                grid.points.push(std::array::from_fn(|a| (rel[a] / quantum).round().clamp(0.0, 65535.0) as u16));
+            }
+            for v in 1..513 {
+                table[v] = table[v].max(table[v - 1]);
+            }
+            let slot = grid.coarse[b as usize] as usize;
+            grid.bricks[slot].first_point = start as u32;
+            grid.bricks[slot].table = grid.tables.len() as u32;
+            grid.tables.push(table);
+            start = end;
+        }
+        Ok(grid)
+    }
+
+    /// Sets the bits of the voxels whose box lies within τ of `p` (grid coordinates).
+    fn dilate(&self, p: &Vector3<f64>, tau: f64, bits: &[[AtomicU64; 8]]) {
+        let v = self.voxel_of(p);
+        let r = self.reach;
+        for dz in -r..=r {
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let c = [v[0] + dx, v[1] + dy, v[2] + dz];
+                    if !self.contains(c) {
+                        continue;
+                    }
+                    let mut d2 = 0.0;
+                    for a in 0..3 {
+                        let lo = c[a] as f64 * self.voxel;
+                        let gap = (lo - p[a]).max(p[a] - lo - self.voxel).max(0.0);
+                        d2 += gap * gap;
+                    }
+                    if d2 <= tau * tau {
+                        let b = self.brick_linear([c[0] / BRICK, c[1] / BRICK, c[2] / BRICK]).map(|l| self.coarse[l]);
+                        if let Some(slot) = b.filter(|&s| s != EMPTY) {
+                            let local = Self::local(c);
+                            bits[slot as usize][local / 64].fetch_or(1 << (local % 64), Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The fine voxel containing grid point `p`, clamped into the grid.
+    #[inline]
+    pub fn voxel_of(&self, p: &Vector3<f64>) -> [i64; 3] {
+        std::array::from_fn(|a| ((p[a] / self.voxel).floor() as i64).clamp(0, self.dims[a] - 1))
+    }
+
+    #[inline]
+    pub fn contains(&self, v: [i64; 3]) -> bool {
+        (0..3).all(|a| v[a] >= 0 && v[a] < self.dims[a])
+    }
+
+    #[inline]
+    fn local(v: [i64; 3]) -> usize {
+        (((v[2] % BRICK) * BRICK + v[1] % BRICK) * BRICK + v[0] % BRICK) as usize
+    }
+
+    #[inline]
+    fn key(&self, v: [i64; 3]) -> u64 {
+        let b = self.brick_linear([v[0] / BRICK, v[1] / BRICK, v[2] / BRICK]).unwrap_or(0) as u64;
+        (b << 9) | Self::local(v) as u64
+    }
+
+    #[inline]
+    fn brick_linear(&self, b: [i64; 3]) -> Option<usize> {
+        let d = self.bdims;
+        ((0..3).all(|a| b[a] >= 0 && b[a] < d[a])).then(|| ((b[2] * d[1] + b[1]) * d[0] + b[0]) as usize)
+    }
+
+    fn brick_coords(&self, l: usize) -> [i64; 3] {
+        let l = l as i64;
+        let d = self.bdims;
+        [l % d[0], (l / d[0]) % d[1], l / (d[0] * d[1])]
+    }
+
+    fn brick_corner(&self, l: usize) -> Vector3<f64> {
+        let c = self.brick_coords(l);
+        Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64) * (BRICK as f64 * self.voxel)
+    }
+
+    /// The brick at brick coordinates `b`, if it is non-empty.
+    #[inline]
+    pub fn brick(&self, b: [i64; 3]) -> Option<&Brick> {
+        let slot = self.coarse[self.brick_linear(b)?];
+        (slot != EMPTY).then(|| &self.bricks[slot as usize])
+    }
+
+    /// Whether fine voxel `v` (inside the grid) is set.
+    #[inline]
+    pub fn is_set(&self, brick: &Brick, v: [i64; 3]) -> bool {
+        let l = Self::local(v);
+        brick.bits[l / 64] >> (l % 64) & 1 == 1
+    }
+
+    /// Calls `f` with every map point (grid coordinates) stored in voxel `v`.
+    #[inline]
+    pub fn for_points_in(&self, v: [i64; 3], mut f: impl FnMut(Vector3<f64>)) {
+        if !self.contains(v) {
+            return;
+        }
+        let Some(brick) = self.brick([v[0] / BRICK, v[1] / BRICK, v[2] / BRICK]) else { return };
+        if brick.table == EMPTY {
+            return;
+        }
+        let table = &self.tables[brick.table as usize];
+        let l = Self::local(v);
+        let (a, b) = (table[l] as usize, table[l + 1] as usize);
+        let side = BRICK as f64 * self.voxel;
+        let corner = Vector3::new((v[0] / BRICK) as f64, (v[1] / BRICK) as f64, (v[2] / BRICK) as f64) * side;
+        let first = brick.first_point as usize;
+        for q in &self.points[first + a..first + b] {
+            f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+        }
+    }
+
+    /// Every stored point, site frame (as quantised), in storage order.
+    pub fn site_points(&self) -> Vec<Point3<f64>> {
+        let mut out = Vec::with_capacity(self.points.len());
+        for (l, &slot) in self.coarse.iter().enumerate() {
+            if slot == EMPTY || self.bricks[slot as usize].table == EMPTY {
+                continue;
+            }
+            let brick = &self.bricks[slot as usize];
+            let n = self.tables[brick.table as usize][512] as usize;
+            let corner = self.brick_corner(l) + self.origin;
+            for q in &self.points[brick.first_point as usize..brick.first_point as usize + n] {
+                out.push(Point3::from(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum));
+            }
+        }
+        out
+    }
+
+    /// Number of stored points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Bytes held: see the module docs.
+    pub fn memory_bytes(&self) -> usize {
+        self.coarse.len() * 4 + self.bricks.len() * std::mem::size_of::<Brick>() + self.tables.len() * 1026 + self.points.len() * 6
+    }
+}
