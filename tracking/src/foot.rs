@@ -38,6 +38,14 @@ pub struct FootConfig {
     pub box_std_v: f64,
     /// Std of the per-frame velocity change (random acceleration). Default 0.01.
     pub accel_std: f64,
+    /// Smallest std of an ankle-midpoint measurement, pixels: keypoints of a small person are no
+    /// better than a few pixels however tight the box. Default 2.0.
+    #[serde(default = "default_ankle_floor")]
+    pub ankle_floor_px: f64,
+}
+
+fn default_ankle_floor() -> f64 {
+    2.0
 }
 
 impl Default for FootConfig {
@@ -48,6 +56,7 @@ impl Default for FootConfig {
             box_std_u: 0.05,
             box_std_v: 0.08,
             accel_std: 0.01,
+            ankle_floor_px: 2.0,
         }
     }
 }
@@ -65,6 +74,7 @@ impl FootConfig {
             ("box_std_u", self.box_std_u),
             ("box_std_v", self.box_std_v),
             ("accel_std", self.accel_std),
+            ("ankle_floor_px", self.ankle_floor_px),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(TrackingError::Config(format!(
@@ -75,26 +85,25 @@ impl FootConfig {
         Ok(())
     }
 
-    /// The foot measurement of a detection: point, 2×2 covariance, and its source.
+    /// The foot measurement of a detection: point, 2×2 covariance, and its source. With confident
+    /// ankles, their midpoint and the box bottom are combined by their covariances (both see the
+    /// feet then; which is sharper depends on the person's size in the image).
     pub fn measure(&self, det: &Detection) -> ([f64; 2], Matrix2<f64>, FootSource) {
         let h = det.bbox.height().max(1.0);
+        let (su, sv) = (self.box_std_u * h, self.box_std_v * h);
+        let box_cov = Matrix2::from_diagonal(&Vector2::new(su * su, sv * sv));
+        let bottom = det.bbox.bottom_centre();
         match det.ankle_midpoint(self.min_ankle_conf) {
             Some((p, conf)) => {
-                let s = self.ankle_std * h / (conf as f64).max(0.05);
-                (
-                    p,
-                    Matrix2::from_diagonal(&Vector2::new(s * s, s * s)),
-                    FootSource::Ankles,
-                )
+                let s = (self.ankle_std * h).max(self.ankle_floor_px) / (conf as f64).max(0.05);
+                let ankle_info = 1.0 / (s * s);
+                let (iu, iv) = (1.0 / (su * su), 1.0 / (sv * sv));
+                let u = (ankle_info * p[0] + iu * bottom[0]) / (ankle_info + iu);
+                let v = (ankle_info * p[1] + iv * bottom[1]) / (ankle_info + iv);
+                let cov = Matrix2::from_diagonal(&Vector2::new(1.0 / (ankle_info + iu), 1.0 / (ankle_info + iv)));
+                ([u, v], cov, FootSource::Ankles)
             }
-            None => {
-                let (su, sv) = (self.box_std_u * h, self.box_std_v * h);
-                (
-                    det.bbox.bottom_centre(),
-                    Matrix2::from_diagonal(&Vector2::new(su * su, sv * sv)),
-                    FootSource::BoxBottom,
-                )
-            }
+            None => (bottom, box_cov, FootSource::BoxBottom),
         }
     }
 }

@@ -18,6 +18,9 @@ use crate::surface::SurfaceMap;
 /// COCO-17 index and fraction of standing height (a typical adult's proportions).
 const BODY: [(usize, f64); 9] = [(0, 0.935), (1, 0.945), (2, 0.945), (5, 0.82), (6, 0.82), (11, 0.53), (12, 0.53), (13, 0.285), (14, 0.285)];
 
+/// Smallest pixel std of an anchor.
+const ANCHOR_FLOOR_PX: f64 = 2.5;
+
 /// One body point seen in the image.
 #[derive(Debug, Clone, Copy)]
 pub struct Anchor {
@@ -31,7 +34,8 @@ pub struct Anchor {
 
 /// The head (box top centre, unless the box touches the image top) and the confident keypoints.
 pub fn anchors(bbox: &BBox, keypoints: Option<&[Keypoint; 17]>, cfg: &BackprojectConfig) -> Vec<Anchor> {
-    let std = cfg.anchor_std * bbox.height().max(2.0);
+    // Keypoints of a small person are no better than a few pixels, however tight the box.
+    let std = (cfg.anchor_std * bbox.height()).max(ANCHOR_FLOOR_PX);
     let mut out = Vec::new();
     if !super::box_cut_at_top(bbox) {
         out.push(Anchor { pixel: Vector2::new(0.5 * (bbox.x1 + bbox.x2), bbox.y1), fraction: 1.0, std: 1.5 * std });
@@ -48,9 +52,19 @@ pub fn anchors(bbox: &BBox, keypoints: Option<&[Keypoint; 17]>, cfg: &Backprojec
 }
 
 /// The fitted ground point and its covariance, or `None` (no anchor, off the DTM, no convergence).
+///
+/// Uneven ground can put the head ray at head height above the terrain more than once (over a pit's
+/// rim and again inside it): the fit starts from each such place and keeps the best.
 pub fn fit(camera: &Camera, map: &SurfaceMap, anchors: &[Anchor], cfg: &BackprojectConfig) -> Option<(Point3<f64>, Matrix3<f64>)> {
     let top = anchors.iter().max_by(|a, b| a.fraction.total_cmp(&b.fraction))?;
-    let mut x = initial(camera, map, top, cfg)?;
+    initial(camera, map, top, cfg)
+        .into_iter()
+        .filter_map(|x| fit_from(camera, map, anchors, cfg, x))
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .map(|(p, c, _)| (p, c))
+}
+
+fn fit_from(camera: &Camera, map: &SurfaceMap, anchors: &[Anchor], cfg: &BackprojectConfig, mut x: Vector3<f64>) -> Option<(Point3<f64>, Matrix3<f64>, f64)> {
     let residuals = |s: &Vector3<f64>| -> Option<Vec<f64>> {
         let g = map.ground_height(s.x, s.y)?;
         let mut r = Vec::with_capacity(2 * anchors.len() + 1);
@@ -83,6 +97,7 @@ pub fn fit(camera: &Camera, map: &SurfaceMap, anchors: &[Anchor], cfg: &Backproj
             break;
         }
     }
+    let cost: f64 = residuals(&x)?.iter().map(|r| r * r).sum();
     let cov_xyh = normal.try_inverse()?;
     let g = map.ground_height(x.x, x.y)?;
     let slope = |axis: usize| {
@@ -97,12 +112,13 @@ pub fn fit(camera: &Camera, map: &SurfaceMap, anchors: &[Anchor], cfg: &Backproj
     let cov_xy: Matrix2<f64> = cov_xyh.fixed_view::<2, 2>(0, 0).into();
     let cov = a * cov_xy * a.transpose();
     let ok = cov.iter().all(|v| v.is_finite()) && x.z > 0.5 * cfg.person_height && x.z < 1.6 * cfg.person_height;
-    ok.then(|| (Point3::new(x.x, x.y, g), cov))
+    ok.then(|| (Point3::new(x.x, x.y, g), cov, cost))
 }
 
-/// Start: along the top anchor's ray, the first point `H₀·f` above the DTM.
-fn initial(camera: &Camera, map: &SurfaceMap, top: &Anchor, cfg: &BackprojectConfig) -> Option<Vector3<f64>> {
-    let (o, d) = camera.pixel_to_ray(&top.pixel)?;
+/// Starts: along the top anchor's ray, the points `H₀·f` above the DTM (up to four).
+fn initial(camera: &Camera, map: &SurfaceMap, top: &Anchor, cfg: &BackprojectConfig) -> Vec<Vector3<f64>> {
+    let mut starts = Vec::new();
+    let Some((o, d)) = camera.pixel_to_ray(&top.pixel) else { return starts };
     let want = top.fraction * cfg.person_height;
     let above = |lambda: f64| -> Option<f64> {
         let p = o + d * lambda;
@@ -119,14 +135,20 @@ fn initial(camera: &Camera, map: &SurfaceMap, top: &Anchor, cfg: &BackprojectCon
             let (mut l, mut h) = (lo, hi);
             for _ in 0..30 {
                 let m = 0.5 * (l + h);
-                if above(m)? > 0.0 { l = m } else { h = m }
+                match above(m) {
+                    Some(v) if v > 0.0 => l = m,
+                    _ => h = m,
+                }
             }
             let p = o + d * (0.5 * (l + h));
-            return Some(Vector3::new(p.x, p.y, cfg.person_height));
+            starts.push(Vector3::new(p.x, p.y, cfg.person_height));
+            if starts.len() == 4 {
+                break;
+            }
         }
         prev = above(hi);
         lo = hi;
         step = (step * 1.05).min(2.0);
     }
-    None
+    starts
 }

@@ -39,7 +39,7 @@ pub fn backproject(camera: &Camera, map: &SurfaceMap, obs: &FootObservation<'_>,
             found = Some(hit);
             break;
         }
-        from = hit.range + 2.0 * map.config().hit_threshold;
+        from = super::beyond(&hit, &d, map.config().hit_threshold);
     }
     let hit = found?;
     let mut covariance = jacobian::on_plane(camera, obs.pixel, &obs.pixel_cov, &hit.point, &hit.normal, 0.02)? + jacobian::floor(cfg.floor_std);

@@ -167,3 +167,9 @@ pub(crate) fn box_cut_at_bottom(camera: &Camera, b: &BBox) -> bool {
 pub(crate) fn box_cut_at_top(b: &BBox) -> bool {
     b.y1 <= 0.5
 }
+
+/// Where to resume marching to look past a rejected hit: beyond the surface's τ-shell, which the
+/// ray crosses over `2τ / |n·d|` (capped for rays that graze it).
+pub(crate) fn beyond(hit: &crate::surface::RayHit, d: &Vector3<f64>, tau: f64) -> f64 {
+    hit.range + 2.0 * tau / hit.normal.dot(d).abs().max(0.2)
+}

@@ -11,6 +11,8 @@ use crate::surface::{RayHit, RayOutcome, SurfaceMap};
 
 /// COCO-17 hips.
 const HIPS: [usize; 2] = [11, 12];
+/// A hit this close to the DTM is on the terrain, metres.
+const ON_TERRAIN: f64 = 0.25;
 /// Thickness of the map's surfaces, metres: the spread of the across-plane position.
 const SURFACE_STD: f64 = 0.015;
 
@@ -28,7 +30,7 @@ pub fn backproject(camera: &Camera, map: &SurfaceMap, obs: &FootObservation<'_>,
                 return Some(GroundPoint { position: hit.point, covariance, method: method::RAYMARCH, degraded, ray: Some((o, d)), ray_std });
             }
             // Past the rejected surface's τ-shell: the inside of a scanned object is empty.
-            from = hit.range + 2.0 * map.config().hit_threshold;
+            from = super::beyond(&hit, &d, map.config().hit_threshold);
         }
     }
     let anchors = anchors::anchors(&obs.bbox, obs.keypoints, cfg);
@@ -51,13 +53,14 @@ fn feet_hidden(camera: &Camera, obs: &FootObservation<'_>, cfg: &BackprojectConf
 /// Whether a person can be standing at `hit`: a walkable slope, not on top of something, and a box
 /// as tall as a person there would look.
 fn standable(camera: &Camera, map: &SurfaceMap, obs: &FootObservation<'_>, hit: &RayHit, cfg: &BackprojectConfig) -> bool {
-    if hit.normal.z < cfg.min_ground_normal_z {
-        return false;
-    }
-    if let Some(g) = map.ground_height(hit.point.x, hit.point.y)
-        && hit.point.z - g > cfg.max_above_ground
-    {
-        return false;
+    // The terrain model decides first: sparse photogrammetric ground gives noisy local normals, but
+    // a hit on the DTM is ground whatever its normal, and one far above it is not.
+    let above = map.ground_height(hit.point.x, hit.point.y).map(|g| hit.point.z - g);
+    match above {
+        Some(a) if a > cfg.max_above_ground => return false,
+        Some(a) if a.abs() <= ON_TERRAIN => {}
+        _ if hit.normal.z < cfg.min_ground_normal_z => return false,
+        _ => {}
     }
     if box_cut_at_top(&obs.bbox) {
         return true;
