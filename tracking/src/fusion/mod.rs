@@ -273,7 +273,10 @@ impl Fusion {
             self.fuse_into(j, camera, t, valid[i]);
         }
         for (i, obs) in valid.iter().enumerate() {
-            if !used[i] {
+            // A degraded position (feet hidden, placed by the upper body) may refine an object but
+            // not start one: alone it is too often a few metres off, and a wrong birth costs an
+            // identity later.
+            if !used[i] && obs.point.degraded.is_none() {
                 let id = self.next_id;
                 self.next_id += 1;
                 let mut o = Object::new(id, &obs.class, t, &obs.point.position, &obs.point.covariance, cfg.speed_std);
