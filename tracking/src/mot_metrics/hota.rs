@@ -101,32 +101,20 @@ fn index(map: &mut HashMap<i64, usize>, id: i64) -> usize {
     *map.entry(id).or_insert(n)
 }
 
-/// HOTA of one sequence.
-pub(crate) fn hota(frames: &[Frame]) -> HotaSummary {
+/// HOTA of one sequence; `sims[k]` is frame `k`'s gt × hyp similarity (IoU in 2D).
+pub(crate) fn hota(frames: &[Frame], sims: &[CostMatrix]) -> HotaSummary {
     let mut gmap = HashMap::new();
     let mut tmap = HashMap::new();
     let ids: Vec<(Vec<usize>, Vec<usize>)> = frames
         .iter()
         .map(|f| {
             (
-                f.gt.iter().map(|g| index(&mut gmap, g.0)).collect(),
-                f.hyp.iter().map(|h| index(&mut tmap, h.0)).collect(),
+                f.gt.iter().map(|g| index(&mut gmap, *g)).collect(),
+                f.hyp.iter().map(|h| index(&mut tmap, *h)).collect(),
             )
         })
         .collect();
     let (ng, nt) = (gmap.len(), tmap.len());
-    let sims: Vec<CostMatrix> = frames
-        .iter()
-        .map(|f| {
-            let mut s = CostMatrix::filled(f.gt.len(), f.hyp.len(), 0.0);
-            for (i, g) in f.gt.iter().enumerate() {
-                for (j, h) in f.hyp.iter().enumerate() {
-                    s.set(i, j, g.1.iou(&h.1));
-                }
-            }
-            s
-        })
-        .collect();
     // Global alignment from soft co-occurrence.
     let mut potential = vec![0.0f64; ng * nt];
     let mut gcount = vec![0.0f64; ng];

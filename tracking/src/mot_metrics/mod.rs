@@ -13,6 +13,10 @@
 //! - [`hota`]: HOTA/DetA/AssA as TrackEval defines them (averaged over α = 0.05 … 0.95).
 //!
 //! MOTP is reported as py-motmetrics does: the mean `1 − IoU` of matched pairs (lower is better).
+//!
+//! The matching itself only sees a [`Frame`]: ids and a gated distance matrix. 2D boxes become one
+//! here (`1 − IoU`), 3D positions in [`crate::metrics3d`] (squared Euclidean distance), so both
+//! share one CLEAR and one identity implementation.
 
 pub mod clear;
 pub mod hota;
@@ -20,6 +24,7 @@ pub mod identity;
 
 use serde::Serialize;
 
+use crate::assignment::CostMatrix;
 use crate::detection::BBox;
 use crate::io::mot::MotRow;
 
@@ -60,6 +65,9 @@ pub struct MotSummary {
     pub num_false_positives: u64,
     /// Misses (false negatives).
     pub num_misses: u64,
+    /// Fragmentations: per ground-truth id, the runs of misses between its first and last
+    /// matched frame (py-motmetrics' `num_fragmentations`).
+    pub num_fragmentations: u64,
     /// Sum of `1 − IoU` over matched pairs (for combining MOTP).
     pub sum_distance: f64,
     /// Ground-truth ids tracked ≥ 80 % of their frames.
@@ -85,7 +93,8 @@ pub struct MotSummary {
 }
 
 impl MotSummary {
-    fn finish(&mut self) {
+    /// Derives the ratios (MOTA, MOTP, IDF1, IDP, IDR) from the counts.
+    pub(crate) fn finish(&mut self) {
         let n = self.num_objects as f64;
         let det = (self.num_matches + self.num_switches) as f64;
         self.mota = if n > 0.0 {
@@ -123,6 +132,7 @@ impl MotSummary {
             s.num_switches += p.num_switches;
             s.num_false_positives += p.num_false_positives;
             s.num_misses += p.num_misses;
+            s.num_fragmentations += p.num_fragmentations;
             s.sum_distance += p.sum_distance;
             s.mostly_tracked += p.mostly_tracked;
             s.partially_tracked += p.partially_tracked;
@@ -138,15 +148,20 @@ impl MotSummary {
     }
 }
 
-/// One frame's boxes, `(id, box)`.
+/// One frame as the matching sees it: ground-truth and hypothesis ids and their distances, NaN
+/// where a pair may not match (beyond the gate). Rows are ground truth, columns hypotheses.
 pub(crate) struct Frame {
-    pub gt: Vec<(i64, BBox)>,
-    pub hyp: Vec<(i64, BBox)>,
+    pub gt: Vec<i64>,
+    pub hyp: Vec<i64>,
+    pub dist: CostMatrix,
 }
 
-/// Merges ground truth and hypotheses (both sorted by frame) into frames, dropping ignored gt rows.
-pub(crate) fn frames(gt: &[MotRow], res: &[MotRow], cfg: &EvalConfig) -> Vec<Frame> {
+/// Merges ground truth and hypotheses (both sorted by frame) into frames, dropping ignored gt rows;
+/// returns each frame with its gated `1 − IoU` distances, and the raw IoU matrices HOTA needs.
+fn frames(gt: &[MotRow], res: &[MotRow], cfg: &EvalConfig) -> (Vec<Frame>, Vec<CostMatrix>) {
     let mut out: Vec<Frame> = Vec::new();
+    let mut ious: Vec<CostMatrix> = Vec::new();
+    let max_d = 1.0 - cfg.iou_threshold;
     let (mut i, mut j) = (0, 0);
     while i < gt.len() || j < res.len() {
         let f = match (gt.get(i), res.get(j)) {
@@ -155,32 +170,40 @@ pub(crate) fn frames(gt: &[MotRow], res: &[MotRow], cfg: &EvalConfig) -> Vec<Fra
             (None, Some(b)) => b.frame,
             (None, None) => break,
         };
-        let mut fr = Frame {
-            gt: vec![],
-            hyp: vec![],
-        };
+        let mut g: Vec<(i64, BBox)> = Vec::new();
+        let mut h: Vec<(i64, BBox)> = Vec::new();
         while i < gt.len() && gt[i].frame == f {
             if gt[i].conf >= cfg.min_gt_confidence {
-                fr.gt.push((gt[i].id, gt[i].bbox));
+                g.push((gt[i].id, gt[i].bbox));
             }
             i += 1;
         }
         while j < res.len() && res[j].frame == f {
-            fr.hyp.push((res[j].id, res[j].bbox));
+            h.push((res[j].id, res[j].bbox));
             j += 1;
         }
-        out.push(fr);
+        let mut iou = CostMatrix::filled(g.len(), h.len(), 0.0);
+        iou.map_in_place(|r, c, _| g[r].1.iou(&h[c].1));
+        let mut dist = iou.clone();
+        // py-motmetrics' `iou_matrix`: distance 1 − IoU, NaN beyond the threshold.
+        dist.map_in_place(|_, _, v| if 1.0 - v <= max_d { 1.0 - v } else { f64::NAN });
+        out.push(Frame {
+            gt: g.iter().map(|x| x.0).collect(),
+            hyp: h.iter().map(|x| x.0).collect(),
+            dist,
+        });
+        ious.push(iou);
     }
-    out
+    (out, ious)
 }
 
 /// Evaluates one sequence: CLEAR-MOT, identity metrics and HOTA. Both inputs sorted by frame (as
 /// [`crate::io::mot::parse`] returns them).
 pub fn evaluate(gt: &[MotRow], res: &[MotRow], cfg: &EvalConfig) -> MotSummary {
-    let frames = frames(gt, res, cfg);
-    let mut s = clear::clear_mot(&frames, cfg.iou_threshold);
-    s.idtp = identity::idtp(&frames, cfg.iou_threshold);
-    s.hota = Some(hota::hota(&frames));
+    let (frames, ious) = frames(gt, res, cfg);
+    let mut s = clear::clear_mot(&frames).summary;
+    s.idtp = identity::idtp(&frames);
+    s.hota = Some(hota::hota(&frames, &ious));
     s.finish();
     s
 }
