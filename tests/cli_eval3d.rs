@@ -47,7 +47,7 @@ fn eval_3d_prints_a_table_and_stable_json_and_refuses_bad_files() {
     let bad = dir.path().join("bad.jsonl");
     for (content, gate) in [("{\"t\":1,\"objects\":[{\"id\":\"a\"}]}\n", "1"), ("", "1"), (TRUTH, "NaN"), (TRUTH, "-1")] {
         std::fs::write(&bad, content).unwrap();
-        let out = sitetwin().args(["eval-3d", "--gate", gate, "--truth"]).arg(&bad).arg("--objects").arg(&o).output().unwrap();
+        let out = sitetwin().args(["eval-3d", &format!("--gate={gate}"), "--truth"]).arg(&bad).arg("--objects").arg(&o).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{content:?} gate {gate}");
         assert_eq!(String::from_utf8_lossy(&out.stderr).trim().lines().count(), 1);
     }
