@@ -65,7 +65,7 @@ pub(crate) fn rmse(v: &[f64]) -> f64 {
 }
 
 /// Percentile `q ∈ [0, 1]` of non-empty sorted data, interpolating between closest ranks.
-fn percentile(sorted: &[f64], q: f64) -> f64 {
+pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
     let lo = pos.floor() as usize;
     let hi = (lo + 1).min(sorted.len() - 1);

@@ -31,6 +31,7 @@ use std::collections::{BTreeMap, HashMap};
 use serde::Serialize;
 
 pub use ate::AteStats;
+pub(crate) use ate::percentile;
 
 use crate::assignment::CostMatrix;
 use crate::error::{Result, TrackingError};
@@ -286,8 +287,7 @@ pub fn evaluate(truth: &[ObjectsLine], objects: &[ObjectsLine], cfg: &Eval3dConf
             by_class.entry(g.class.to_string()).or_default().push(d, xy);
             // The truth at a step lies on its own path, so the nearest point is at most `d` away;
             // `min` keeps that true when an interpolated position is not on a bridged piece.
-            let to_path = paths.get(g.id).map_or(d, |p| distance_to_path(&h.position, p, cfg.planar));
-            path_d.push(to_path.min(d));
+            path_d.push(paths.get(g.id).map_or(d, |p| distance_to_path(&h.position, p, cfg.planar, d)));
         }
     }
     counts.steps = frames.len() as u64;

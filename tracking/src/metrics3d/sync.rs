@@ -128,31 +128,87 @@ impl<'a> TruthTimeline<'a> {
     }
 }
 
+/// Points per chunk of a path piece whose bounding box is tested before its segments.
+const CHUNK: usize = 32;
+
 /// Distance from `p` to the nearest point of a path made of polyline pieces; `planar` ignores z.
-pub(crate) fn distance_to_path(p: &[f64; 3], pieces: &[Vec<[f64; 3]>], planar: bool) -> f64 {
+/// Chunks of [`CHUNK`] segments whose bounding box lies farther than the best distance so far
+/// (starting at `bound`, a known upper bound) are skipped, so long paths cost little; the result
+/// is `min(bound, exact distance)`.
+pub(crate) fn distance_to_path(p: &[f64; 3], pieces: &[Vec<[f64; 3]>], planar: bool, bound: f64) -> f64 {
     let dims = if planar { 2 } else { 3 };
-    let mut best = f64::INFINITY;
+    let mut best = bound;
     for piece in pieces {
         if piece.len() == 1 {
             best = best.min(distance(p, &piece[0], planar));
         }
-        for s in piece.windows(2) {
-            let (a, b) = (&s[0], &s[1]);
-            let (mut ab2, mut ap_ab) = (0.0, 0.0);
+        // Chunk k holds points k·CHUNK ..= (k+1)·CHUNK, so segments across chunk edges are kept.
+        for start in (0..piece.len().saturating_sub(1)).step_by(CHUNK) {
+            let chunk = &piece[start..(start + CHUNK + 1).min(piece.len())];
+            let mut gap2 = 0.0;
             for c in 0..dims {
-                ab2 += (b[c] - a[c]) * (b[c] - a[c]);
-                ap_ab += (p[c] - a[c]) * (b[c] - a[c]);
+                let (lo, hi) = chunk.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| (lo.min(q[c]), hi.max(q[c])));
+                let out = (lo - p[c]).max(p[c] - hi).max(0.0);
+                gap2 += out * out;
             }
-            let u = if ab2 > 0.0 { (ap_ab / ab2).clamp(0.0, 1.0) } else { 0.0 };
-            let q = [0, 1, 2].map(|c| a[c] + u * (b[c] - a[c]));
-            best = best.min(distance(p, &q, planar));
+            if gap2.sqrt() > best {
+                continue;
+            }
+            for s in chunk.windows(2) {
+                best = best.min(distance_to_segment(p, &s[0], &s[1], dims, planar));
+            }
         }
     }
     best
+}
+
+fn distance_to_segment(p: &[f64; 3], a: &[f64; 3], b: &[f64; 3], dims: usize, planar: bool) -> f64 {
+    let (mut ab2, mut ap_ab) = (0.0, 0.0);
+    for c in 0..dims {
+        ab2 += (b[c] - a[c]) * (b[c] - a[c]);
+        ap_ab += (p[c] - a[c]) * (b[c] - a[c]);
+    }
+    let u = if ab2 > 0.0 { (ap_ab / ab2).clamp(0.0, 1.0) } else { 0.0 };
+    let q = [0, 1, 2].map(|c| a[c] + u * (b[c] - a[c]));
+    distance(p, &q, planar)
 }
 
 /// Euclidean distance, in the ground plane when `planar`.
 pub(crate) fn distance(a: &[f64; 3], b: &[f64; 3], planar: bool) -> f64 {
     let dz = if planar { 0.0 } else { a[2] - b[2] };
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + dz * dz).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pruned_path_distance_equals_brute_force() {
+        // A long wandering path in pieces, probed from many points.
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pieces = vec![vec![[5.0, 5.0, 0.0]]];
+        let mut piece = Vec::new();
+        let mut q = [0.0, 0.0, 0.0];
+        for _ in 0..1000 {
+            q = [q[0] + rnd() - 0.5, q[1] + rnd() - 0.4, 0.1 * rnd()];
+            piece.push(q);
+        }
+        pieces.push(piece);
+        for _ in 0..200 {
+            let p = [rnd() * 40.0 - 10.0, rnd() * 120.0 - 10.0, rnd()];
+            for planar in [false, true] {
+                let brute = pieces
+                    .iter()
+                    .flat_map(|pc| pc.windows(2).map(|s| distance_to_segment(&p, &s[0], &s[1], if planar { 2 } else { 3 }, planar)))
+                    .fold(distance(&p, &pieces[0][0], planar), f64::min);
+                assert_eq!(distance_to_path(&p, &pieces, planar, f64::INFINITY), brute);
+                assert!(distance_to_path(&p, &pieces, planar, 0.5) <= 0.5);
+            }
+        }
+    }
 }

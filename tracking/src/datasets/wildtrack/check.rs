@@ -9,6 +9,7 @@ use serde::Serialize;
 use super::outputs::{clear_of_border, foot};
 use super::{CAMERAS, WildtrackImport};
 use crate::error::{Result, TrackingError};
+use crate::metrics3d::percentile;
 
 /// One camera's figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -25,15 +26,13 @@ pub struct CameraCheck {
     pub p90_ground_m: f64,
 }
 
+/// Percentile of unsorted data; NaN when empty.
 fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
     v.sort_by(f64::total_cmp);
-    let pos = q * (v.len() - 1) as f64;
-    let lo = pos.floor() as usize;
-    let hi = (lo + 1).min(v.len() - 1);
-    v[lo] + (pos - lo as f64) * (v[hi] - v[lo])
+    percentile(&v, q)
 }
 
 /// The figures for every camera of an import (using its cameras' extrinsics).
