@@ -59,6 +59,9 @@ pub(crate) fn solve(sites: &[Point3<f64>], normalised: &[Vector2<f64>]) -> Optio
             mtm += &row * row.transpose();
         }
     }
+    if !mtm.iter().all(|v| v.is_finite()) {
+        return None; // nalgebra's eigen-solver iterates without limit on NaN
+    }
     let eig = SymmetricEigen::new(mtm);
     let mut order: Vec<usize> = (0..12).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
@@ -105,6 +108,9 @@ fn beta_linearised(diffs: &[[Vector3<f64>; 6]], rho: &[f64; 6], n: usize) -> Opt
         let factor = if i == j { 1.0 } else { 2.0 };
         factor * diffs[i][row].dot(&diffs[j][row])
     });
+    if !l.iter().all(|v| v.is_finite()) {
+        return None;
+    }
     let b = l.svd(true, true).solve(&DVector::from_column_slice(rho), 1e-14).ok()?;
     // Every (i, j) asked for below is in `products`.
     let product = |pair: (usize, usize)| products.iter().position(|&p| p == pair).map_or(0.0, |k| b[k]);

@@ -123,7 +123,8 @@ fn input(message: String) -> TrackingError {
 /// Refuses site points that fix no pose: all at one spot, or on one line (a pose could still spin
 /// about that line).
 fn check_shape(sites: &[Point3<f64>]) -> Result<()> {
-    let spread = Spread::of(sites.iter()).ok_or_else(|| input("no correspondences".into()))?;
+    let spread = Spread::of(sites.iter())
+        .ok_or_else(|| input("site coordinates are too large to calibrate with: use site-frame metres (a local origin), not global coordinates".into()))?;
     match spread.shape() {
         Shape::Identical => Err(input(format!(
             "all {} site points are at (nearly) the same place: click points spread over the scene",

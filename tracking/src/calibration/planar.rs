@@ -74,6 +74,9 @@ pub(crate) fn homography(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Option<M
             ata += r * r.transpose();
         }
     }
+    if !ata.iter().all(|v| v.is_finite()) {
+        return None; // nalgebra's eigen-solver iterates without limit on NaN
+    }
     let eig = SymmetricEigen::new(ata);
     let k = (0..9).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))?;
     let v = eig.eigenvectors.column(k);

@@ -7,8 +7,8 @@
 //! `∂pixel/∂x_cam = diag(fx, fy) · J_distortion(n) · ∂n/∂x_cam` with `n = (x/z, y/z)`. Damping is
 //! Marquardt's (`JᵀJ + μ diag(JᵀJ)`), μ divided by 3 after an accepted step and multiplied by 4
 //! after a rejected one; a step that would put an inlier behind the camera is rejected. It stops
-//! when the cost falls by less than [`RELATIVE_COST_TOLERANCE`] of itself, when the cost is at
-//! rounding level, when μ grows past [`MAX_DAMPING`], or after [`MAX_ITERATIONS`].
+//! when the cost falls by less than [`RELATIVE_COST_TOLERANCE`] of itself, when the cost or the
+//! step is at rounding level, when μ grows past [`MAX_DAMPING`], or after [`MAX_ITERATIONS`].
 
 use nalgebra::{DMatrix, DVector, Matrix2x3, Point3, Vector2, Vector3};
 
@@ -16,6 +16,8 @@ use super::pose::{Lens, Pose};
 
 /// Stop when an accepted step lowers the cost by less than this fraction of it.
 pub(crate) const RELATIVE_COST_TOLERANCE: f64 = 1e-14;
+/// Stop when a step is smaller than this fraction of the parameters' size (|t| + 1).
+const STEP_TOLERANCE: f64 = 1e-15;
 /// Iteration limit (accepted and rejected steps both count).
 pub(crate) const MAX_ITERATIONS: usize = 200;
 /// Damping beyond which no useful step is left.
@@ -58,6 +60,11 @@ pub(crate) fn refine(pose: Pose, lens: &Lens, refine_focal: bool, sites: &[Point
             if damping > MAX_DAMPING { break }
             continue;
         };
+        // A step below rounding level of the parameters cannot lower the cost any more.
+        let size = state.0.translation.norm() + 1.0;
+        if step.norm() < STEP_TOLERANCE * size {
+            break;
+        }
         let omega = Vector3::new(step[0], step[1], step[2]);
         let dt = Vector3::new(step[3], step[4], step[5]);
         let scale = if refine_focal { state.1 + step[6] } else { state.1 };

@@ -31,7 +31,7 @@ pub(crate) struct Spread {
 }
 
 impl Spread {
-    /// `None` for an empty set.
+    /// `None` for an empty set, or coordinates so large that their covariance overflows.
     pub fn of<'a>(points: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Option<Spread> {
         let n = points.clone().count();
         if n == 0 {
@@ -42,6 +42,10 @@ impl Spread {
             let d = p - centroid;
             s + d * d.transpose()
         }) / n as f64;
+        // nalgebra's eigen-solver iterates without limit; never hand it non-finite numbers.
+        if !cov.iter().all(|v| v.is_finite()) {
+            return None;
+        }
         let eig = SymmetricEigen::new(cov);
         let mut order = [0usize, 1, 2];
         order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
