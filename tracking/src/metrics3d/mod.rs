@@ -37,7 +37,7 @@ use crate::assignment::CostMatrix;
 use crate::error::{Result, TrackingError};
 use crate::io::objects::ObjectsLine;
 use crate::mot_metrics::{Frame, MotSummary, clear, identity};
-use sync::{Skip, TruthTimeline, distance, distance_to_path};
+use sync::{Skip, TruthTimeline, distance};
 
 /// Evaluation settings. `Default`: 1 m gate, 3D distances, every class, truth gaps bridged up to
 /// 2 median truth steps, times within 1 µs treated as equal.
@@ -287,7 +287,7 @@ pub fn evaluate(truth: &[ObjectsLine], objects: &[ObjectsLine], cfg: &Eval3dConf
             by_class.entry(g.class.to_string()).or_default().push(d, xy);
             // The truth at a step lies on its own path, so the nearest point is at most `d` away;
             // `min` keeps that true when an interpolated position is not on a bridged piece.
-            path_d.push(paths.get(g.id).map_or(d, |p| distance_to_path(&h.position, p, cfg.planar, d)));
+            path_d.push(paths.get(g.id).map_or(d, |p| p.distance_from(&h.position, cfg.planar, d)));
         }
     }
     counts.steps = frames.len() as u64;

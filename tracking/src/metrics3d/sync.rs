@@ -108,7 +108,7 @@ impl<'a> TruthTimeline<'a> {
 
     /// Each true id's path: pieces of consecutive truth positions (lines next to each other and no
     /// further apart than the maximum gap).
-    pub fn paths(&self) -> HashMap<&'a str, Vec<Vec<[f64; 3]>>> {
+    pub fn paths(&self) -> HashMap<&'a str, Path> {
         let mut out: HashMap<&'a str, Vec<Vec<[f64; 3]>>> = HashMap::new();
         let mut last_seen: HashMap<&'a str, usize> = HashMap::new();
         for (k, l) in self.lines.iter().enumerate() {
@@ -124,42 +124,63 @@ impl<'a> TruthTimeline<'a> {
                 last_seen.insert(o.id.as_str(), k);
             }
         }
-        out
+        out.into_iter().map(|(id, pieces)| (id, Path::new(pieces))).collect()
     }
 }
 
 /// Points per chunk of a path piece whose bounding box is tested before its segments.
 const CHUNK: usize = 32;
 
-/// Distance from `p` to the nearest point of a path made of polyline pieces; `planar` ignores z.
-/// Chunks of [`CHUNK`] segments whose bounding box lies farther than the best distance so far
-/// (starting at `bound`, a known upper bound) are skipped, so long paths cost little; the result
-/// is `min(bound, exact distance)`.
-pub(crate) fn distance_to_path(p: &[f64; 3], pieces: &[Vec<[f64; 3]>], planar: bool, bound: f64) -> f64 {
-    let dims = if planar { 2 } else { 3 };
-    let mut best = bound;
-    for piece in pieces {
-        if piece.len() == 1 {
-            best = best.min(distance(p, &piece[0], planar));
-        }
-        // Chunk k holds points k·CHUNK ..= (k+1)·CHUNK, so segments across chunk edges are kept.
-        for start in (0..piece.len().saturating_sub(1)).step_by(CHUNK) {
-            let chunk = &piece[start..(start + CHUNK + 1).min(piece.len())];
-            let mut gap2 = 0.0;
-            for c in 0..dims {
-                let (lo, hi) = chunk.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| (lo.min(q[c]), hi.max(q[c])));
-                let out = (lo - p[c]).max(p[c] - hi).max(0.0);
-                gap2 += out * out;
-            }
-            if gap2.sqrt() > best {
-                continue;
-            }
-            for s in chunk.windows(2) {
-                best = best.min(distance_to_segment(p, &s[0], &s[1], dims, planar));
-            }
-        }
+/// One true id's path: polyline pieces, each cut into chunks of [`CHUNK`] segments with their
+/// bounding boxes (chunk k holds points k·CHUNK ..= (k+1)·CHUNK, so no segment is lost at an edge).
+pub(crate) struct Path {
+    pieces: Vec<Vec<[f64; 3]>>,
+    /// Per piece, per chunk: (min corner, max corner).
+    boxes: Vec<Vec<([f64; 3], [f64; 3])>>,
+}
+
+impl Path {
+    fn new(pieces: Vec<Vec<[f64; 3]>>) -> Self {
+        let boxes = pieces
+            .iter()
+            .map(|piece| {
+                (0..piece.len().saturating_sub(1))
+                    .step_by(CHUNK)
+                    .map(|start| {
+                        let chunk = &piece[start..(start + CHUNK + 1).min(piece.len())];
+                        chunk.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(lo, hi), q| {
+                            ([0, 1, 2].map(|c| lo[c].min(q[c])), [0, 1, 2].map(|c| hi[c].max(q[c])))
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        Path { pieces, boxes }
     }
-    best
+
+    /// Distance from `p` to the nearest point of the path; `planar` ignores z. Chunks whose box
+    /// lies farther than the best distance so far (starting at `bound`, a known upper bound) are
+    /// skipped; the result is `min(bound, exact distance)`.
+    pub fn distance_from(&self, p: &[f64; 3], planar: bool, bound: f64) -> f64 {
+        let dims = if planar { 2 } else { 3 };
+        let mut best = bound;
+        for (piece, boxes) in self.pieces.iter().zip(&self.boxes) {
+            if piece.len() == 1 {
+                best = best.min(distance(p, &piece[0], planar));
+            }
+            for (k, (lo, hi)) in boxes.iter().enumerate() {
+                let gap2: f64 = (0..dims).map(|c| (lo[c] - p[c]).max(p[c] - hi[c]).max(0.0).powi(2)).sum();
+                if gap2.sqrt() > best {
+                    continue;
+                }
+                let start = k * CHUNK;
+                for s in piece[start..(start + CHUNK + 1).min(piece.len())].windows(2) {
+                    best = best.min(distance_to_segment(p, &s[0], &s[1], dims, planar));
+                }
+            }
+        }
+        best
+    }
 }
 
 fn distance_to_segment(p: &[f64; 3], a: &[f64; 3], b: &[f64; 3], dims: usize, planar: bool) -> f64 {
@@ -199,6 +220,7 @@ mod tests {
             piece.push(q);
         }
         pieces.push(piece);
+        let path = Path::new(pieces.clone());
         for _ in 0..200 {
             let p = [rnd() * 40.0 - 10.0, rnd() * 120.0 - 10.0, rnd()];
             for planar in [false, true] {
@@ -206,8 +228,8 @@ mod tests {
                     .iter()
                     .flat_map(|pc| pc.windows(2).map(|s| distance_to_segment(&p, &s[0], &s[1], if planar { 2 } else { 3 }, planar)))
                     .fold(distance(&p, &pieces[0][0], planar), f64::min);
-                assert_eq!(distance_to_path(&p, &pieces, planar, f64::INFINITY), brute);
-                assert!(distance_to_path(&p, &pieces, planar, 0.5) <= 0.5);
+                assert_eq!(path.distance_from(&p, planar, f64::INFINITY), brute);
+                assert!(path.distance_from(&p, planar, 0.5) <= 0.5);
             }
         }
     }
