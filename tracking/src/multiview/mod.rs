@@ -224,9 +224,23 @@ impl SitePipeline {
             self.process(r.item, false, &mut steps)?;
         }
         if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
-            steps.push(Step { t, objects: self.fusion.present(t) });
+            steps.push(self.step(t));
         }
         Ok(steps)
+    }
+
+    /// The objects present at `t`; a predicted object (no camera saw it lately) is kept on the
+    /// terrain, since its coasting filter knows nothing of the pit edge it drifts over.
+    fn step(&self, t: f64) -> Step {
+        let mut objects = self.fusion.present(t);
+        if let Some(map) = &self.map {
+            for o in objects.iter_mut().filter(|o| o.predicted) {
+                if let Some(g) = map.ground_height(o.position.x, o.position.y) {
+                    o.position.z = g;
+                }
+            }
+        }
+        Step { t, objects }
     }
 
     fn process(&mut self, frame: CameraFrame, late: bool, steps: &mut Vec<Step>) -> Result<()> {
@@ -237,14 +251,14 @@ impl SitePipeline {
                     if let Some(p) = self.pending_t
                         && p != t
                     {
-                        steps.push(Step { t: p, objects: self.fusion.present(p) });
+                        steps.push(self.step(p));
                     }
                     self.pending_t = Some(t);
                 }
                 Cadence::Fixed(s) => {
                     let mut tick = self.next_tick.unwrap_or_else(|| (t / s).ceil() * s);
                     while tick < t {
-                        steps.push(Step { t: tick, objects: self.fusion.present(tick) });
+                        steps.push(self.step(tick));
                         tick += s;
                     }
                     self.next_tick = Some(tick);
