@@ -4,7 +4,8 @@
 //! observation to the object's predicted position under both covariances, plus terms that encode
 //! what a single frame cannot show: the camera track's binding (its object is cheaper, others
 //! dearer), how long the object has been unseen (fresh objects win ties; a re-entering object must
-//! be the best explanation), tentativeness, and appearance when embeddings exist. Pairs outside the
+//! be the best explanation; its gate stops widening after `gate_growth_time`, or every newcomer would
+//! inherit the id of someone who left long ago), tentativeness, and appearance when embeddings exist. Pairs outside the
 //! χ² gate or the Euclidean gate (which widens at `max_speed` while an object is unseen) are
 //! impossible. One camera cannot see one object twice in a frame, so the assignment is one-to-one.
 
@@ -32,7 +33,7 @@ pub fn associate(cfg: &FusionConfig, objects: &[Object], bindings: &HashMap<(usi
             let Some((d2, _)) = o.filter.gate(&obs.point.position, &obs.point.covariance) else { continue };
             let unseen = (t - o.last_seen).max(0.0);
             let base = if family == Family::Person { cfg.person_gate } else { cfg.machine_gate };
-            let gate_m = base + cfg.max_speed * (unseen - cfg.coast_after).max(0.0);
+            let gate_m = base + cfg.max_speed * (unseen - cfg.coast_after).clamp(0.0, cfg.gate_growth_time);
             let apart = (obs.point.position - o.filter.position()).xy().norm();
             if d2 > cfg.gate_chi2 || apart > gate_m {
                 continue;

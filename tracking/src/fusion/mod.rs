@@ -73,12 +73,17 @@ pub struct FusionConfig {
     pub confirm_hits: u32,
     /// A tentative object not updated for this long is dropped, s. Default 1.0.
     pub tentative_timeout: f64,
-    /// A confirmed object not updated for this long is still reported (as predicted), s. Default 2.0.
+    /// A confirmed object not updated for this long is still reported (as predicted), s. Default 0.4:
+    /// longer coasting drifts past the 1 m a user would still call the same place.
     pub report_coast: f64,
     /// An object not updated for this long is reported as `predicted`, s. Default 0.25.
     pub predicted_after: f64,
-    /// Confirmed objects are kept for re-entry this long after they were last seen, s. Default 30.
+    /// Confirmed objects are kept for re-entry this long after they were last seen, s. Default 10.
     pub max_lost: f64,
+    /// The Euclidean gate of an unseen object widens at `max_speed` for at most this long, s.
+    /// Default 1.5 (on WILDTRACK, unbounded widening let newcomers take the ids of people who had
+    /// left: IDF1 0.43 against 0.72).
+    pub gate_growth_time: f64,
     /// Rays within this time of each other are intersected, s. Default 0.06.
     pub sync_window: f64,
     /// Minimum angle between rays to triangulate, degrees. Default 10.
@@ -107,9 +112,10 @@ impl Default for FusionConfig {
             appearance_weight: 10.0,
             confirm_hits: 3,
             tentative_timeout: 1.0,
-            report_coast: 2.0,
+            report_coast: 0.4,
             predicted_after: 0.25,
-            max_lost: 30.0,
+            max_lost: 10.0,
+            gate_growth_time: 1.5,
             sync_window: 0.06,
             min_triangulation_angle_deg: 10.0,
             merge_distance: 0.5,
@@ -126,7 +132,7 @@ impl FusionConfig {
             self.predicted_after = self.predicted_after.max(1.5 * period);
             self.coast_after = self.coast_after.max(2.5 * period);
             self.tentative_timeout = self.tentative_timeout.max(3.0 * period);
-            self.report_coast = self.report_coast.max(4.0 * period);
+            self.report_coast = self.report_coast.max(2.0 * period);
             self.sync_window = 0.6 * period;
         }
         self
@@ -148,6 +154,7 @@ impl FusionConfig {
             ("report_coast", self.report_coast),
             ("predicted_after", self.predicted_after),
             ("max_lost", self.max_lost),
+            ("gate_growth_time", self.gate_growth_time),
             ("merge_distance", self.merge_distance),
         ];
         for (n, v) in positive {

@@ -293,15 +293,12 @@ impl SitePipeline {
         let mut out = Vec::new();
         for track in stage.tracker.confirmed().filter(|k| k.last_frame() == now) {
             let class = track.class().unwrap_or("person");
-            let [[a, b], [c, d]] = track.foot_covariance();
-            let obs = FootObservation {
-                pixel: track.foot_point(),
-                pixel_cov: nalgebra::Matrix2::new(a, b, c, d),
-                source: track.foot_source(),
-                bbox: track.detection_bbox(),
-                keypoints: track.keypoints(),
-                class,
-            };
+            // This frame's own foot measurement, not the tracker's pixel-smoothed foot: the 3D
+            // filter smooths with metric motion and real time steps, and smoothing twice lags
+            // badly at low frame rates (WILDTRACK's 2 Hz).
+            let det = Detection { bbox: track.detection_bbox(), keypoints: track.keypoints().map(|k| Box::new(*k)), ..Detection::default() };
+            let (pixel, pixel_cov, source) = stage.tracker.config().foot.measure(&det);
+            let obs = FootObservation { pixel, pixel_cov, source, bbox: det.bbox, keypoints: track.keypoints(), class };
             let ground = match (self.method, &self.map, &stage.setup.homography) {
                 (Method::Homography, _, Some(h)) => Ground::Homography(h),
                 (_, Some(m), _) => Ground::Map(m),
