@@ -64,10 +64,18 @@ impl Walk {
 
 /// The first range in `[t_start, t_end]` at which the ray (grid coordinates, unit `d`) is within
 /// `tau` of a stored point, with that point.
+///
+/// Every point whose τ-ball the ray enters at range `t` lies within the reach of the set voxel
+/// holding the ray at `t`, so once the neighbourhoods of all set voxels up to the current one are
+/// tested, the earliest entry found is final as soon as it falls in the current voxel. Consecutive
+/// set voxels usually share a face, and then only the slab of neighbours new to the second one is
+/// tested: a third of the cube at reach 1, which is most of the march on a grazing ray through a
+/// surface's dilated shell.
 pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_start: f64, t_end: f64) -> Option<(f64, Vector3<f64>)> {
     let side = BRICK as f64 * grid.voxel;
     let top = [grid.dims[0] / BRICK - 1, grid.dims[1] / BRICK - 1, grid.dims[2] / BRICK - 1];
     let mut bricks = Walk::new(o, d, t_start, side, [0; 3], top);
+    let mut search = Candidates { best: None, last: None };
     let mut t = t_start;
     loop {
         let exit = bricks.exit().max(t).min(t_end);
@@ -79,7 +87,8 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
             loop {
                 let tv_exit = voxels.exit().max(tv).min(exit);
                 if grid.is_set(brick, voxels.cell) {
-                    if let Some(hit) = exact_in_voxel(grid, o, d, tau, voxels.cell, tv, tv_exit) {
+                    search.test_around(grid, o, d, tau, t_start, voxels.cell);
+                    if let Some(hit) = search.best.filter(|&(bt, _)| bt <= tv_exit) {
                         return Some(hit);
                     }
                 }
@@ -90,30 +99,49 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
             }
         }
         if exit >= t_end || !bricks.advance() {
-            return None;
+            return search.best.filter(|&(bt, _)| bt <= t_end);
         }
         t = exit;
     }
 }
 
-/// The earliest entry into a τ-ball of a point near voxel `v` within `[ta, tb]`.
-fn exact_in_voxel(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, v: [i64; 3], ta: f64, tb: f64) -> Option<(f64, Vector3<f64>)> {
-    let r = grid.reach;
-    let mut best: Option<(f64, Vector3<f64>)> = None;
-    for dz in -r..=r {
-        for dy in -r..=r {
-            for dx in -r..=r {
-                grid.for_points_in([v[0] + dx, v[1] + dy, v[2] + dz], |p| {
-                    if let Some(t) = ball_entry(o, d, &p, tau, ta) {
-                        if t <= tb && best.is_none_or(|(bt, _)| t < bt) {
-                            best = Some((t, p));
+/// The earliest τ-ball entry among the points tested so far along one ray.
+struct Candidates {
+    best: Option<(f64, Vector3<f64>)>,
+    /// The set voxel whose neighbourhood was tested last.
+    last: Option<[i64; 3]>,
+}
+
+impl Candidates {
+    /// Tests the points within reach of voxel `v` that the last tested voxel's neighbourhood did
+    /// not cover.
+    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3]) {
+        let r = grid.reach;
+        let mut lo = [-r; 3];
+        let mut hi = [r; 3];
+        if let Some(p) = self.last {
+            let diff = [v[0] - p[0], v[1] - p[1], v[2] - p[2]];
+            let moved = diff.iter().filter(|&&c| c != 0).count();
+            if let Some(a) = (0..3).find(|&a| diff[a].abs() == 1).filter(|_| moved == 1) {
+                lo[a] = diff[a] * r;
+                hi[a] = diff[a] * r;
+            }
+        }
+        self.last = Some(v);
+        for dz in lo[2]..=hi[2] {
+            for dy in lo[1]..=hi[1] {
+                for dx in lo[0]..=hi[0] {
+                    grid.for_points_in([v[0] + dx, v[1] + dy, v[2] + dz], |p| {
+                        if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
+                            if self.best.is_none_or(|(bt, _)| t < bt) {
+                                self.best = Some((t, p));
+                            }
                         }
-                    }
-                });
+                    });
+                }
             }
         }
     }
-    best
 }
 
 /// The first range ≥ `t_min` at which the ray is within `tau` of `p`, if any: the entry of the
