@@ -98,7 +98,27 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
                 tv = tv_exit;
             }
         }
-        if exit >= t_end || !bricks.advance() {
+        if exit >= t_end {
+            return search.best.filter(|&(bt, _)| bt <= t_end);
+        }
+        let jump = match grid.clearance(bricks.cell) {
+            k if k >= 2 => {
+                let reach = (k - 1) as i64;
+                let lo = bricks.cell.map(|c| (c - reach) as f64 * side);
+                let hi = bricks.cell.map(|c| (c + reach + 1) as f64 * side);
+                clip_to_box(o, d, &Vector3::from(lo), &Vector3::from(hi)).map_or(exit, |(_, out)| out.min(t_end))
+            }
+            _ => exit,
+        };
+        if jump > exit {
+            if jump >= t_end {
+                return search.best.filter(|&(bt, _)| bt <= t_end);
+            }
+            bricks = Walk::new(o, d, jump, side, [0; 3], top);
+            t = jump;
+            continue;
+        }
+        if !bricks.advance() {
             return search.best.filter(|&(bt, _)| bt <= t_end);
         }
         t = exit;

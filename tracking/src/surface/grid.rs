@@ -1,17 +1,21 @@
 //! The sparse two-level occupancy grid the fast path walks, and the map points it refines against.
 //!
 //! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds
-//! (4 bytes per brick) says which bricks hold anything, so the walk skips empty space 8 voxels at
-//! a time. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
+//! (4 bytes per brick, plus the clearance of [`super::clearance`]) says which bricks hold
+//! anything, so the walk skips empty space 8 voxels or more at a time. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
 //! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
 //! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
-//! keep those points, sorted by voxel (a 513-entry offset table) and quantised to 16 bits per axis
-//! relative to the brick corner (resolution `8·voxel / 65535`, 12 µm at the default 0.1 m), so the
-//! exact test in a set voxel reads only the few points of the voxels within τ of it.
+//! keep those points, sorted by voxel and quantised to 16 bits per axis relative to the brick
+//! corner (resolution `8·voxel / 65535`, 12 µm at the default 0.1 m), with a 512-bit mask of the
+//! voxels that hold points and one 16-bit offset per such voxel (found by rank: popcount), so the
+//! exact test in a set voxel reads only the few points of the voxels within τ of it and rejects
+//! an empty neighbour from the brick header alone. A dense offset table per brick (1 kB) would
+//! dominate on a sparse UAV map, where a brick holds a handful of points.
 //!
-//! Memory: 6 bytes per point, 72 bytes per non-empty brick, 1026 bytes per brick with points and
-//! 4 bytes per brick of the bounds; [`Grid::memory_bytes`] adds them up. A brick may hold at most
-//! 65 535 points (the map should be thinned; at 0.05 m a surface brick holds a few hundred).
+//! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 152 bytes per
+//! non-empty brick and 5 bytes per brick of the bounds (index and [`super::clearance`]);
+//! [`Grid::memory_bytes`] adds them up. A brick may hold at most 65 535 points (the map should be
+//! thinned; at 0.05 m a surface brick holds a few hundred).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -30,9 +34,14 @@ const MAX_BRICKS: usize = 1 << 29;
 #[derive(Clone)]
 pub(crate) struct Brick {
     bits: [u64; 8],
+    /// Which voxels hold points of their own (a subset of `bits`' support).
+    filled: [u64; 8],
+    /// Filled voxels in the words before each word of `filled`: a voxel's rank among them.
+    rank: [u16; 8],
     first_point: u32,
-    /// Index into `Grid::tables`, or `EMPTY` when the brick holds no points (only dilation).
-    table: u32,
+    /// Start of this brick's run in `Grid::offsets`: per filled voxel in order, where its points
+    /// start (relative to `first_point`), then one entry for the end.
+    first_offset: u32,
 }
 
 /// See the module docs.
@@ -46,8 +55,10 @@ pub(crate) struct Grid {
     pub dims: [i64; 3],
     bdims: [i64; 3],
     coarse: Vec<u32>,
+    /// Per brick of the bounds, see [`super::clearance`].
+    clearance: Vec<u8>,
     bricks: Vec<Brick>,
-    tables: Vec<[u16; 513]>,
+    offsets: Vec<u16>,
     points: Vec<[u16; 3]>,
     quantum: f64,
 }
@@ -83,8 +94,9 @@ impl Grid {
             dims,
             bdims,
             coarse: vec![EMPTY; n_bricks],
+            clearance: Vec::new(),
             bricks: Vec::new(),
-            tables: Vec::new(),
+            offsets: Vec::new(),
             points: Vec::new(),
             quantum,
         };
@@ -137,13 +149,14 @@ impl Grid {
             let words: [u64; 8] = std::array::from_fn(|w| b[w].load(Ordering::Relaxed));
             if words.iter().any(|&w| w != 0) {
                 remap[slot] = grid.bricks.len() as u32;
-                grid.bricks.push(Brick { bits: words, first_point: 0, table: EMPTY });
+                grid.bricks.push(Brick { bits: words, filled: [0; 8], rank: [0; 8], first_point: 0, first_offset: 0 });
             }
         }
         for &l in &candidates {
             let c = &mut grid.coarse[l as usize];
             *c = remap[*c as usize];
         }
+        grid.clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
@@ -156,19 +169,25 @@ impl Grid {
                 )));
             }
             let corner = grid.brick_corner(b as usize);
-            let mut table = [0u16; 513];
+            let slot = grid.coarse[b as usize] as usize;
+            let brick = &mut grid.bricks[slot];
+            brick.first_point = start as u32;
+            brick.first_offset = grid.offsets.len() as u32;
+            let mut previous = u64::MAX;
             for (n, &(k, i)) in keyed[start..end].iter().enumerate() {
-                table[(k & 511) as usize + 1] = (n + 1) as u16;
+                let local = k & 511;
+                if local != previous {
+                    previous = local;
+                    brick.filled[(local / 64) as usize] |= 1 << (local % 64);
+                    grid.offsets.push(n as u16);
+                }
                 let rel = points[i as usize].coords - origin - corner;
                 grid.points.push(std::array::from_fn(|a| (rel[a] / quantum).round().clamp(0.0, 65535.0) as u16));
             }
-            for v in 1..513 {
-                table[v] = table[v].max(table[v - 1]);
+            grid.offsets.push((end - start) as u16);
+            for w in 1..8 {
+                brick.rank[w] = brick.rank[w - 1] + brick.filled[w - 1].count_ones() as u16;
             }
-            let slot = grid.coarse[b as usize] as usize;
-            grid.bricks[slot].first_point = start as u32;
-            grid.bricks[slot].table = grid.tables.len() as u32;
-            grid.tables.push(table);
             start = end;
         }
         Ok(grid)
@@ -249,6 +268,12 @@ impl Grid {
         (slot != EMPTY).then(|| &self.bricks[slot as usize])
     }
 
+    /// Chessboard distance in bricks from brick `b` (inside the grid) to the nearest non-empty one.
+    #[inline]
+    pub fn clearance(&self, b: [i64; 3]) -> u8 {
+        self.brick_linear(b).map_or(0, |l| self.clearance[l])
+    }
+
     /// Whether fine voxel `v` (inside the grid) is set.
     #[inline]
     pub fn is_set(&self, brick: &Brick, v: [i64; 3]) -> bool {
@@ -263,12 +288,14 @@ impl Grid {
             return;
         }
         let Some(brick) = self.brick([v[0] / BRICK, v[1] / BRICK, v[2] / BRICK]) else { return };
-        if brick.table == EMPTY {
+        let l = Self::local(v);
+        let word = brick.filled[l / 64];
+        if word >> (l % 64) & 1 == 0 {
             return;
         }
-        let table = &self.tables[brick.table as usize];
-        let l = Self::local(v);
-        let (a, b) = (table[l] as usize, table[l + 1] as usize);
+        let rank = brick.rank[l / 64] as usize + (word & ((1u64 << (l % 64)) - 1)).count_ones() as usize;
+        let at = brick.first_offset as usize + rank;
+        let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
         let side = BRICK as f64 * self.voxel;
         let corner = Vector3::new((v[0] / BRICK) as f64, (v[1] / BRICK) as f64, (v[2] / BRICK) as f64) * side;
         let first = brick.first_point as usize;
@@ -281,11 +308,15 @@ impl Grid {
     pub fn site_points(&self) -> Vec<Point3<f64>> {
         let mut out = Vec::with_capacity(self.points.len());
         for (l, &slot) in self.coarse.iter().enumerate() {
-            if slot == EMPTY || self.bricks[slot as usize].table == EMPTY {
+            if slot == EMPTY {
                 continue;
             }
             let brick = &self.bricks[slot as usize];
-            let n = self.tables[brick.table as usize][512] as usize;
+            let filled: usize = brick.filled.iter().map(|w| w.count_ones() as usize).sum();
+            if filled == 0 {
+                continue;
+            }
+            let n = self.offsets[brick.first_offset as usize + filled] as usize;
             let corner = self.brick_corner(l) + self.origin;
             for q in &self.points[brick.first_point as usize..brick.first_point as usize + n] {
                 out.push(Point3::from(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum));
@@ -301,6 +332,6 @@ impl Grid {
 
     /// Bytes held: see the module docs.
     pub fn memory_bytes(&self) -> usize {
-        self.coarse.len() * 4 + self.bricks.len() * std::mem::size_of::<Brick>() + self.tables.len() * 1026 + self.points.len() * 6
+        self.coarse.len() * 5 + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
     }
 }

@@ -16,14 +16,16 @@
 //! stage can tell a hit on the ground from one on a truck roof, and the local normals behind
 //! [`SurfaceMap::normal_at`].
 //!
-//! Memory (see [`SurfaceMap::memory_bytes`]): about 6 bytes per point for the points, plus per
-//! non-empty 0.8 m brick ~1.1 kB, plus ~37 bytes per plane cell, plus the coarse index and DTM;
-//! on the synthetic small site that is ≈ 20–25 bytes per map point. The reference's k-d tree,
+//! Memory (see [`SurfaceMap::memory_bytes`]): about 8 bytes per point for the points and their
+//! voxel offsets, plus 152 bytes per non-empty 0.8 m brick, plus ~37 bytes per plane cell, plus
+//! the coarse index (5 bytes per brick of the bounds) and DTM; on the synthetic small site
+//! (0.57 M points) that is ≈ 70 bytes per map point. The reference's k-d tree,
 //! built only when first used, adds ~40 bytes per point.
 //!
 //! Coordinates inside are relative to the grid corner (f64), so UTM-sized site offsets cost no
 //! precision.
 
+mod clearance;
 pub mod config;
 mod dda;
 pub mod dtm;
