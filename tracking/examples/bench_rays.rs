@@ -75,6 +75,15 @@ fn rays(map: &SurfaceMap, n: usize) -> Vec<(Point3<f64>, Vector3<f64>)> {
         .collect()
 }
 
+/// This process's CPU seconds (user + system) from `/proc/self/stat`, if readable: on a machine
+/// shared with other jobs, rays per CPU-second is steadier than rays per wall second.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn count(outcomes: &[RayOutcome]) -> String {
     let hits = outcomes.iter().filter(|o| matches!(o, RayOutcome::Hit(_))).count();
     let left = outcomes.iter().filter(|o| matches!(o, RayOutcome::LeftMap { .. })).count();
@@ -124,14 +133,19 @@ fn run(args: &Args) {
     let rays = rays(&map, args.rays);
     let mut times = Vec::new();
     let mut outcomes = Vec::new();
+    let cpu_before = cpu_seconds();
     for _ in 0..5 {
         let t = Instant::now();
         outcomes = rays.par_iter().map(|(o, d)| map.march(o, d)).collect();
         times.push(t.elapsed().as_secs_f64());
     }
+    let per_cpu = cpu_before.zip(cpu_seconds()).map(|(a, b)| 5.0 * rays.len() as f64 / (b - a));
     times.sort_by(f64::total_cmp);
     let fast = rays.len() as f64 / times[2];
     println!("march: {:.0} rays/s (median of 5 runs over {} rays); {}", fast, rays.len(), count(&outcomes));
+    if let Some(r) = per_cpu {
+        println!("march: {r:.0} rays per CPU-second (all 5 runs; ×{} threads would be the unloaded rate)", rayon::current_num_threads());
+    }
 
     let m = args.reference_rays.min(rays.len());
     if m == 0 {

@@ -79,7 +79,9 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
     let mut t = t_start;
     loop {
         let exit = bricks.exit().max(t).min(t_end);
-        if let Some(brick) = grid.brick(bricks.cell) {
+        // The clearance byte says "empty" without touching the 4× larger index.
+        let clearance = grid.clearance(bricks.cell);
+        if let Some(brick) = if clearance == 0 { grid.brick(bricks.cell) } else { None } {
             let lo = bricks.cell.map(|c| c * BRICK);
             let hi = lo.map(|c| c + BRICK - 1);
             let mut voxels = Walk::new(o, d, t, grid.voxel, lo, hi);
@@ -101,7 +103,7 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
         if exit >= t_end {
             return search.best.filter(|&(bt, _)| bt <= t_end);
         }
-        let jump = match grid.clearance(bricks.cell) {
+        let jump = match clearance {
             k if k >= 2 => {
                 let reach = (k - 1) as i64;
                 let lo = bricks.cell.map(|c| (c - reach) as f64 * side);
