@@ -37,7 +37,7 @@ use crate::assignment::CostMatrix;
 use crate::error::{Result, TrackingError};
 use crate::io::objects::ObjectsLine;
 use crate::mot_metrics::{Frame, MotSummary, clear, identity};
-use sync::{Skip, TruthTimeline, distance};
+use sync::{Skip, TruthTimeline, distance, distance2};
 
 /// Evaluation settings. `Default`: 1 m gate, 3D distances, every class, truth gaps bridged up to
 /// 2 median truth steps, times within 1 µs treated as equal.
@@ -248,7 +248,7 @@ pub fn evaluate(truth: &[ObjectsLine], objects: &[ObjectsLine], cfg: &Eval3dConf
         let hyp: Vec<_> = line.objects.iter().filter(|h| keep(&h.class)).collect();
         let mut dist = CostMatrix::filled(gt.len(), hyp.len(), f64::NAN);
         dist.map_in_place(|i, j, _| {
-            let d2 = distance(&gt[i].position, &hyp[j].position, cfg.planar).powi(2);
+            let d2 = distance2(&gt[i].position, &hyp[j].position, cfg.planar);
             if d2 <= gate2 { d2 } else { f64::NAN }
         });
         frames.push(Frame {

@@ -196,8 +196,14 @@ fn distance_to_segment(p: &[f64; 3], a: &[f64; 3], b: &[f64; 3], dims: usize, pl
 
 /// Euclidean distance, in the ground plane when `planar`.
 pub(crate) fn distance(a: &[f64; 3], b: &[f64; 3], planar: bool) -> f64 {
+    distance2(a, b, planar).sqrt()
+}
+
+/// Squared Euclidean distance summed as `norm2squared_matrix` sums it (x, y, then z), so gating
+/// agrees with py-motmetrics to the last bit.
+pub(crate) fn distance2(a: &[f64; 3], b: &[f64; 3], planar: bool) -> f64 {
     let dz = if planar { 0.0 } else { a[2] - b[2] };
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + dz * dz).sqrt()
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + dz * dz
 }
 
 #[cfg(test)]
