@@ -2,7 +2,7 @@
 //!
 //! Both streams are in the fused-objects format ([`crate::io::objects`]); the evaluation runs on the
 //! hypotheses' clock. For each objects line at time `t` the truth is interpolated at `t`
-//! ([`sync`]: linear between the bracketing truth lines, only for ids present in both; lines outside
+//! (`sync.rs`: linear between the bracketing truth lines, only for ids present in both; lines outside
 //! the truth's time span or across a truth gap longer than [`Eval3dConfig::max_gap_steps`] median
 //! steps are skipped and counted). Then, per step:
 //!

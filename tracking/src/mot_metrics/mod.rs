@@ -14,7 +14,7 @@
 //!
 //! MOTP is reported as py-motmetrics does: the mean `1 − IoU` of matched pairs (lower is better).
 //!
-//! The matching itself only sees a [`Frame`]: ids and a gated distance matrix. 2D boxes become one
+//! The matching itself only sees a `Frame`: ids and a gated distance matrix. 2D boxes become one
 //! here (`1 − IoU`), 3D positions in [`crate::metrics3d`] (squared Euclidean distance), so both
 //! share one CLEAR and one identity implementation.
 

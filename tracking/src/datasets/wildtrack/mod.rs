@@ -3,7 +3,7 @@
 //!
 //! Decisions:
 //! - **Calibration**: the `intrinsic_zero` matrices (the annotations are on undistorted images)
-//!   and the shipped extrinsics, centimetres → metres ([`calibration`]). View `v` of the annotations
+//!   and the shipped extrinsics, centimetres → metres (`calibration.rs`). View `v` of the annotations
 //!   is camera [`CAMERAS`]`[v]` (C1…C7 = CVLab1…4, IDIAP1…3); the tests check it by projecting the
 //!   annotated ground positions onto the boxes' bottoms.
 //! - **Correspondences** for calibrating from the data instead: per camera, `K` box bottom-centres
@@ -12,7 +12,7 @@
 //!   nearest the image centre — deterministic and spread over the image, as a user would click.
 //! - **Detections**: every visible box of a view, clipped to the image, score 1, class `person`;
 //!   optionally dropped (probability `drop`) and jittered (N(0, `jitter`) px per coordinate) with a
-//!   seeded generator ([`noise`]). One line per camera per annotated frame, even when empty, so the
+//!   seeded generator (`noise.rs`). One line per camera per annotated frame, even when empty, so the
 //!   tracker sees time pass. `t` = frame number / 10 s (WILDTRACK's 10 fps numbering); `frame` =
 //!   frame number / 5 (the annotation step) when every frame number is a multiple of 5, else the
 //!   frame number itself.
