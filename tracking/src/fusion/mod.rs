@@ -327,17 +327,20 @@ impl Fusion {
         if let Some((origin, direction)) = obs.point.ray {
             o.saw_ray(camera, t, WeightedRay { origin, direction, std: obs.point.ray_std });
             let rays = o.rays_at(t, cfg.sync_window, &o.filter.velocity());
-            if let Some((x, a_inv)) = triangulate::triangulate(&rays, cfg.min_triangulation_angle_deg.to_radians()) {
+            // The rays are used when they add something: this frame's map hit is degraded, or
+            // their intersection is much sharper than it (on flat, well-mapped ground the hit is
+            // better, and re-using the other cameras' rays only double counts them).
+            if let Some((x, a_inv)) = triangulate::triangulate(&rays, cfg.min_triangulation_angle_deg.to_radians())
+                .filter(|(_, a_inv)| obs.point.degraded.is_some() || a_inv.trace() < 0.25 * r.trace())
+            {
                 // Covariance intersection with ω = ½: consistent whatever the correlation of the two
                 // estimates (they share this camera's pixel).
                 if let (Some(ri), Some(ai)) = (r.try_inverse(), a_inv.try_inverse()) {
                     let info = (ri + ai) * 0.5;
                     if let Some(rc) = info.try_inverse() {
                         z = Point3::from(rc * (ri * z.coords + ai * x.coords) * 0.5);
-                        if a_inv.trace() < r.trace() {
-                            how = method::TRIANGULATED;
-                            self.stats.triangulated += 1;
-                        }
+                        how = method::TRIANGULATED;
+                        self.stats.triangulated += 1;
                         r = rc;
                     }
                 }
