@@ -229,7 +229,11 @@ mod tests {
     fn uses_ankles_when_confident_and_box_bottom_otherwise() {
         let cfg = FootConfig::default();
         let f = FootState::new(&cfg, &det_at(0.0, Some(0.9)));
-        assert_eq!(f.point(), [20.0, 97.0]);
+        // Ankle midpoint (20, 97) and box bottom (20, 100) combined by their variances: the ankles'
+        // 2.2 px against the box bottom's 8 px vertically.
+        let [u, v] = f.point();
+        let (wa, wb) = (1.0 / (2.0f64 / 0.9).powi(2), 1.0 / 64.0);
+        assert!((u - 20.0).abs() < 1e-9 && (v - (wa * 97.0 + wb * 100.0) / (wa + wb)).abs() < 1e-4, "{u} {v}");
         assert_eq!(f.source(), FootSource::Ankles);
         let f = FootState::new(&cfg, &det_at(0.0, Some(0.2)));
         assert_eq!(f.point(), [20.0, 100.0]);
