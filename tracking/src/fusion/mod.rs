@@ -126,7 +126,7 @@ impl Default for FusionConfig {
 
 impl FusionConfig {
     /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
-    /// annotations need longer windows than 10 fps video).
+    /// annotations need longer windows than 10 fps video), and the trust in camera-track bindings.
     pub fn for_frame_period(mut self, period: f64) -> Self {
         if period.is_finite() && period > 0.0 {
             self.predicted_after = self.predicted_after.max(1.5 * period);
@@ -134,6 +134,10 @@ impl FusionConfig {
             self.tentative_timeout = self.tentative_timeout.max(3.0 * period);
             self.report_coast = self.report_coast.max(2.0 * period);
             self.sync_window = 0.6 * period;
+            // Below ~10 fps people move a box width between frames and the per-camera tracker's
+            // identities become guesses: let 3D evidence decide (WILDTRACK at 2 Hz: IDF1 0.73 with
+            // the full binding weight, 0.82 without; the synthetic site at 10 fps wants it).
+            self.binding_weight *= (0.1 / period).powi(2).min(1.0);
         }
         self
     }
