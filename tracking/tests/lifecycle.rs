@@ -129,8 +129,10 @@ fn foot_point_uses_ankles_and_is_exposed_with_covariance() {
     }
     let t = tr.confirmed().next().expect("confirmed");
     let [u, v] = t.foot_point();
+    // The ankle midpoint (120, 192), pulled a little toward the box bottom (v = 200) by their
+    // variances.
     assert!(
-        (u - 120.0).abs() < 1e-6 && (v - 192.0).abs() < 1e-6,
+        (u - 120.0).abs() < 1e-6 && v > 192.0 && v < 193.0,
         "{u} {v}"
     );
     assert_eq!(t.foot_source(), FootSource::Ankles);
