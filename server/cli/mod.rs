@@ -94,6 +94,9 @@ struct ServeOnly {
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, None | Some(Command::Serve(_)) | Some(Command::Demo(_))) {
+        quiet_on_closed_pipe();
+    }
     let result = dispatch(cli.command);
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -121,5 +124,16 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Fuse(args)) => fuse::run(&args),
         Some(Command::Eval3d(args)) => eval_3d::run(&args),
         Some(Command::Wildtrack(args)) => wildtrack::run(&args),
+    }
+}
+
+/// A report piped into `head` should end quietly when the pipe closes, as Unix tools do, not panic
+/// in `println!` (Rust ignores SIGPIPE by default). Not for the server: a client that goes away must
+/// not kill it.
+fn quiet_on_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of one signal before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
