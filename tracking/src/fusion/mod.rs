@@ -456,4 +456,50 @@ mod tests {
         assert!((p[0].position.x - 1.2 * 4.93).abs() < 0.1, "{:?}", p[0].position);
         assert_eq!(p[0].sources.len(), 2);
     }
+
+    #[test]
+    fn two_walkers_who_meet_and_part_keep_their_identities() {
+        // A walks east, B west, on lines 0.6 m apart; they pass at t = 5 s. Two cameras at 10 fps,
+        // each with its own stable track per walker, 5 cm of noise.
+        let mut f = Fusion::new(FusionConfig::default()).unwrap();
+        let mut ids_a = std::collections::HashSet::new();
+        let mut ids_b = std::collections::HashSet::new();
+        let mut state = 7u64;
+        let mut noise = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1
+        };
+        for k in 0..100 {
+            let t = k as f64 * 0.1;
+            let (ax, bx) = (-6.0 + 1.2 * t, 6.0 - 1.2 * t);
+            for cam in 0..2 {
+                let tc = t + 0.03 * cam as f64;
+                let dt = 0.03 * cam as f64;
+                f.update(cam, tc, &[obs(cam, 1, ax + 1.2 * dt + noise(), 0.0 + noise()), obs(cam, 2, bx - 1.2 * dt + noise(), 0.6 + noise())]);
+            }
+            for o in f.present(t + 0.03) {
+                if o.position.y < 0.3 { ids_a.insert(o.id); } else { ids_b.insert(o.id); }
+            }
+        }
+        assert_eq!(f.present(9.93).len(), 2);
+        assert_eq!(ids_a.len(), 1, "A had ids {ids_a:?}");
+        assert_eq!(ids_b.len(), 1, "B had ids {ids_b:?}");
+        assert_ne!(ids_a, ids_b);
+    }
+
+    #[test]
+    fn an_object_out_of_view_is_predicted_then_dropped_and_bad_config_is_refused() {
+        let mut f = Fusion::new(FusionConfig::default()).unwrap();
+        for k in 0..20 {
+            f.update(0, k as f64 * 0.1, &[obs(0, 1, 1.0 * k as f64 * 0.1, 0.0)]);
+        }
+        let seen = f.present(1.9);
+        assert!(!seen[0].predicted && seen[0].sources == vec![(0, 1)]);
+        let coasting = f.present(2.2);
+        assert!(coasting[0].predicted && coasting[0].method == method::PREDICTED && coasting[0].sources.is_empty());
+        assert!(f.present(2.5).is_empty());
+        let bad = FusionConfig { gate_chi2: f64::NAN, ..FusionConfig::default() };
+        assert!(Fusion::new(bad).is_err());
+        assert!(Fusion::new(FusionConfig { confirm_hits: 0, ..FusionConfig::default() }).is_err());
+    }
 }
