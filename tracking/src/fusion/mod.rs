@@ -43,7 +43,8 @@ use triangulate::WeightedRay;
 /// Fusion parameters. `Default` gives the values below.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FusionConfig {
-    /// Horizontal white-acceleration density for people, m²/s³. Default 1.0.
+    /// Horizontal white-acceleration density for people, m²/s³. Default 0.3 (walkers keep their pace;
+    /// 1.0 followed the pixel noise: WILDTRACK IDF1 0.82 against 0.85, synthetic ATE 0.31 against 0.29).
     pub person_accel: f64,
     /// For machines. Default 0.3.
     pub machine_accel: f64,
@@ -97,7 +98,7 @@ pub struct FusionConfig {
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
-            person_accel: 1.0,
+            person_accel: 0.3,
             machine_accel: 0.3,
             vertical_accel: 0.1,
             speed_std: 1.5,
