@@ -28,6 +28,7 @@ pub mod normals;
 pub mod pipeline;
 pub mod pose;
 pub mod ransac;
+pub mod rng;
 pub mod robust_kernel;
 pub mod search;
 pub mod voxel;

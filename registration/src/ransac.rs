@@ -23,6 +23,7 @@ use crate::correspondence::{Correspondence, DistanceChecker, EdgeLengthChecker};
 use crate::estimation::umeyama;
 use crate::metrics::evaluate;
 use crate::pose::{transform_point, Prior};
+use crate::rng::SplitMix64;
 use crate::search::KdTree;
 
 /// RANSAC options.
@@ -99,8 +100,8 @@ pub fn ransac(
     let dist_check = DistanceChecker { max_distance: params.max_correspondence_distance };
     let n = corr.len();
     let subset: Vec<usize> = {
-        let mut rng = SplitMix(params.seed ^ 0x5eed);
-        (0..SUBSET.min(n)).map(|_| rng.below(n)).collect()
+        let mut rng = SplitMix64(params.seed ^ 0x5eed);
+        (0..SUBSET.min(n)).map(|_| rng.below_scaled(n)).collect()
     };
     let count = |t: &Matrix4<f64>, idx: &mut dyn Iterator<Item = usize>| -> usize {
         idx.filter(|&k| {
@@ -119,8 +120,8 @@ pub fn ransac(
         let batch: Vec<(usize, Matrix4<f64>)> = (done..done + BATCH)
             .into_par_iter()
             .filter_map(|it| {
-                let mut rng = SplitMix(params.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (it as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
-                let (a, b, c) = (rng.below(n), rng.below(n), rng.below(n));
+                let mut rng = SplitMix64(params.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (it as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+                let (a, b, c) = (rng.below_scaled(n), rng.below_scaled(n), rng.below_scaled(n));
                 if a == b || b == c || a == c {
                     return None;
                 }
@@ -209,21 +210,3 @@ fn push_top(top: &mut Vec<(usize, Matrix4<f64>)>, h: (usize, Matrix4<f64>), k: u
     top.truncate(k);
 }
 
-/// A tiny SplitMix64 generator: deterministic per-iteration streams without a dependency.
-struct SplitMix(u64);
-
-impl SplitMix {
-    #[inline]
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    #[inline]
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next() >> 11) as f64 / (1u64 << 53) as f64 * n as f64) as usize % n.max(1)
-    }
-}

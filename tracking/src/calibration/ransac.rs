@@ -9,6 +9,7 @@
 //! ratio `w` so far is reached.
 
 use nalgebra::{Point3, Vector2};
+use sitetwin_registration::rng::SplitMix64;
 
 use super::pose::{Lens, Pose};
 use super::spread::{Shape, Spread};
@@ -82,7 +83,7 @@ pub(crate) fn ransac(problem: &Problem, threshold_px: f64, iterations: usize) ->
     let mut done = 0;
     while done < needed.min(iterations) {
         done += 1;
-        let sample = rng.distinct(SAMPLE_SIZE, n);
+        let sample = distinct(&mut rng, SAMPLE_SIZE, n);
         let Some((pose, solver)) = initial_pose(problem, &sample) else { continue };
         let (inliers, total) = score(problem, &pose, threshold_px);
         if best.as_ref().is_some_and(|(b, _)| *b <= total) {
@@ -112,41 +113,17 @@ fn iterations_for(w: f64) -> usize {
     if k.is_finite() { k.ceil().max(1.0) as usize } else { usize::MAX }
 }
 
-/// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough to draw samples.
-struct SplitMix64(u64);
 
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (n > 0), by rejection so no value is favoured.
-    fn below(&mut self, n: usize) -> usize {
-        let n = n as u64;
-        let zone = u64::MAX - u64::MAX % n;
-        loop {
-            let v = self.next();
-            if v < zone {
-                return (v % n) as usize;
-            }
+/// `k` distinct indices in `0..n` (k ≤ n).
+fn distinct(rng: &mut SplitMix64, k: usize, n: usize) -> Vec<usize> {
+    let mut out = Vec::with_capacity(k);
+    while out.len() < k {
+        let i = rng.below(n);
+        if !out.contains(&i) {
+            out.push(i);
         }
     }
-
-    /// `k` distinct indices in `0..n` (k ≤ n).
-    fn distinct(&mut self, k: usize, n: usize) -> Vec<usize> {
-        let mut out = Vec::with_capacity(k);
-        while out.len() < k {
-            let i = self.below(n);
-            if !out.contains(&i) {
-                out.push(i);
-            }
-        }
-        out
-    }
+    out
 }
 
 #[cfg(test)]
@@ -157,8 +134,8 @@ mod tests {
     fn sampler_is_deterministic_and_distinct() {
         let (mut a, mut b) = (SplitMix64(SEED), SplitMix64(SEED));
         for _ in 0..100 {
-            let s = a.distinct(4, 6);
-            assert_eq!(s, b.distinct(4, 6));
+            let s = distinct(&mut a, 4, 6);
+            assert_eq!(s, distinct(&mut b, 4, 6));
             let mut sorted = s.clone();
             sorted.sort();
             sorted.dedup();

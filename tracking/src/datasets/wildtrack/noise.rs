@@ -2,27 +2,19 @@
 //! 2014) and Box–Muller normals. Ours rather than a crate's so an import with a given seed gives
 //! the same files on every platform and every dependency version.
 
+use sitetwin_registration::rng::SplitMix64;
+
 /// Seeded pseudo-random numbers.
-pub(crate) struct Noise {
-    state: u64,
-}
+pub(crate) struct Noise(SplitMix64);
 
 impl Noise {
     pub fn new(seed: u64) -> Self {
-        Noise { state: seed }
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        Noise(SplitMix64(seed))
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.unit()
     }
 
     /// Standard normal (Box–Muller; one of the pair is discarded, which keeps the draw count per
