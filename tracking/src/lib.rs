@@ -19,6 +19,16 @@
 //!   their venvs);
 //! - `scripts/mot_compare.sh`: ultralytics BOTSORT/BYTETracker next to `sitetwin track` (large venv).
 //!
+//! From pixels to the map (issue #6), one concept per module:
+//! [`camera`] (pinhole + OpenCV distortion, `cameras.json`), [`calibration`] (EPnP / planar
+//! homography in RANSAC, Levenberg–Marquardt on reprojection error), [`surface`] (the site map as a
+//! ray-marching structure and a terrain model), [`homography`] (the paper's ground-plane baseline),
+//! [`backproject`] (foot pixel → ground point with its covariance, occlusion checks and the
+//! upper-body fallback), [`fusion`] (the multi-view object store), [`multiview`] (trackers →
+//! back-projection → fusion for a whole site), [`metrics3d`] (time-synchronised ATE, 3D MOTA/IDF1)
+//! and [`datasets`] (WILDTRACK as our files). `sitetwin calibrate`, `fuse` and `eval-3d` are their
+//! command-line faces; `examples/bench_rays.rs` and `examples/bench_fusion.rs` measure them.
+//!
 //! The crate knows nothing of HTTP or databases.
 #![deny(missing_docs)]
 

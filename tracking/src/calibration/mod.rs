@@ -3,12 +3,12 @@
 //!
 //! The pipeline is [`calibrate`]:
 //! 1. check the input (≥ 4 finite correspondences; site points neither at one spot nor on a line,
-//!    judged from their covariance eigenvalues in [`spread`]);
+//!    judged from their covariance eigenvalues in `spread`);
 //! 2. undistort the pixels with the known lens into normalised coordinates, where the minimal
-//!    solvers work: [`epnp`] for points spread in 3D, [`planar`] (homography decomposition) for
+//!    solvers work: `epnp` for points spread in 3D, `planar` (homography decomposition) for
 //!    (near-)coplanar ones, where EPnP is degenerate;
-//! 3. [`ransac`] over four-point samples scored by reprojection error in pixels;
-//! 4. refit on all inliers, then Levenberg–Marquardt ([`refine`]) on the reprojection error in
+//! 3. `ransac` over four-point samples scored by reprojection error in pixels;
+//! 4. refit on all inliers, then Levenberg–Marquardt (`refine`) on the reprojection error in
 //!    *distorted* pixels — the real measurement — re-selecting inliers until they stop changing;
 //! 5. refuse results that cannot be trusted (too few inliers, RMSE above the caller's limit).
 //!
@@ -16,7 +16,7 @@
 //! Clicked correspondences are few and chosen; when more than half disagree with the best pose, it
 //! is likelier that the intrinsics or the pairing are wrong than that the pose is right.
 //!
-//! Module names: [`pose`] holds the shared projection maths and [`pose_difference`]; [`options`]
+//! Module names: `pose` holds the shared projection maths and [`pose_difference`]; `options`
 //! the settings and result types.
 
 mod epnp;

@@ -1,7 +1,7 @@
 //! The ground-plane homography baseline the paper compares ray marching with.
 //!
 //! A user clicks pixel ↔ site pairs on the ground; a homography fitted to them (normalised DLT,
-//! then Levenberg–Marquardt on the transfer error in metres: [`dlt`]) maps an undistorted pixel to
+//! then Levenberg–Marquardt on the transfer error in metres: `dlt`) maps an undistorted pixel to
 //! ground (x, y), and z comes from the least-squares plane `z = a x + b y + c` through the clicked
 //! site points. On flat ground that is exact; on uneven terrain it is biased — the point of the
 //! comparison. Pixels are undistorted with the camera's distortion first, since a homography is a
