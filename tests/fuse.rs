@@ -1,7 +1,7 @@
 //! The pixels-to-map pipeline as a user runs it on the synthetic site: `calibrate` the cameras from
 //! their noisy clicks (not the true extrinsics), `fuse` their detections into the map, score with
 //! `eval-3d` against the truth; ray marching against the homography baseline; no person on top of a
-//! machine or a wall; and bad input refused with exit 2.
+//! machine or a wall; cameras without extrinsics calibrated on the way; bad input refused with exit 2.
 //!
 //! The bounds are regression floors at the figures measured when this was written (seed 2: see the
 //! issue notes), not the issue's targets, which the pipeline does not reach yet.
@@ -109,7 +109,8 @@ fn bad_input_is_refused_with_exit_2_and_no_output() {
     };
     let good_cams = d.join("calibrated.json");
     let good_det = d.join("detections.jsonl");
-    // Uncalibrated cameras: told to calibrate.
+    // Cameras without extrinsics are calibrated from their clicks on the way, as `calibrate` does;
+    // cameras with too few clicks to calibrate are refused, naming the camera.
     let raw: Value = serde_json::from_str(&std::fs::read_to_string(d.join("cameras.json")).unwrap()).unwrap();
     let mut stripped = raw.clone();
     for c in stripped["cameras"].as_array_mut().unwrap() {
@@ -118,8 +119,16 @@ fn bad_input_is_refused_with_exit_2_and_no_output() {
     let uncal = t.join("uncalibrated.json");
     std::fs::write(&uncal, stripped.to_string()).unwrap();
     let (code, err, wrote) = run(&uncal, &good_det, &[]);
-    assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("sitetwin calibrate") && !wrote, "{err}");
+    assert!(code == Some(0) && wrote && err.contains("calibrated from"), "{err}");
+    let mut collinear = stripped.clone();
+    let c0 = &mut collinear["cameras"][0];
+    for (k, c) in c0["correspondences"].as_array_mut().unwrap().iter_mut().enumerate() {
+        c["site"] = serde_json::json!([k as f64, 2.0 * k as f64, 0.0]);
+    }
+    let bad_cal = t.join("collinear.json");
+    std::fs::write(&bad_cal, collinear.to_string()).unwrap();
+    let (code, err, wrote) = run(&bad_cal, &good_det, &[]);
+    assert!(code == Some(2) && err.contains("cam0") && !wrote, "{err}");
     // A camera the cameras file does not know, a malformed line, a bad method.
     let unknown = t.join("unknown.jsonl");
     std::fs::write(&unknown, "{\"camera\":\"camX\",\"frame\":0,\"t\":0.0,\"detections\":[]}\n").unwrap();

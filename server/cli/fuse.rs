@@ -1,8 +1,8 @@
 //! `sitetwin fuse`: cameras' detections → per-camera tracks → 3D positions in the map → fused
 //! objects, offline and as fast as it can.
 //!
-//! Inputs are DESIGN.md files: `cameras.json` (calibrated: every camera needs extrinsics — run
-//! `sitetwin calibrate` on one that only has correspondences), the site map in any cloud format we
+//! Inputs are DESIGN.md files: `cameras.json` (a camera without extrinsics is calibrated from its
+//! correspondences first, exactly as `sitetwin calibrate` does), the site map in any cloud format we
 //! read (site frame), and the detections JSONL of all cameras. Output is the fused-objects JSONL,
 //! one line per distinct input timestamp (or per tick of `--step`), written atomically.
 //! `--method homography` replaces ray marching by the paper's baseline: per camera, a ground-plane
@@ -15,7 +15,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use sitetwin_registration::io::read_file;
-use sitetwin_tracking::camera::CamerasFile;
+use sitetwin_tracking::calibration::{calibrate_record, CalibrationOptions};
+use sitetwin_tracking::camera::{Camera, CamerasFile};
 use sitetwin_tracking::homography::{ground_correspondences, GroundHomography};
 use sitetwin_tracking::io::jsonl;
 use sitetwin_tracking::io::objects::{FusedObject, ObjectSource, ObjectsLine};
@@ -85,9 +86,15 @@ pub fn run(args: &Args) -> Result<(), CliError> {
 
     let mut setups = Vec::new();
     for rec in &cameras.cameras {
-        let camera = rec.camera().map_err(bad)?.ok_or_else(|| {
-            CliError::BadInput(format!("camera {:?} has no extrinsics: run `sitetwin calibrate --cameras {} --out CALIBRATED.json` first", rec.id, args.cameras.display()))
-        })?;
+        let camera = match rec.camera().map_err(bad)? {
+            Some(c) => c,
+            // No extrinsics: calibrate from the correspondences now, as `sitetwin calibrate` would.
+            None => {
+                let cal = calibrate_record(rec, &CalibrationOptions::default()).map_err(|e| bad(format!("{e} (or give its extrinsics in {})", args.cameras.display())))?;
+                eprintln!("fuse: camera {:?} calibrated from {} correspondences ({} inliers, reprojection RMSE {:.2} px)", rec.id, rec.correspondences.len(), cal.inlier_count(), cal.rmse_px);
+                Camera::new(rec.width, rec.height, cal.intrinsics, cal.extrinsics).map_err(bad)?
+            }
+        };
         let homography = if method == Method::Homography {
             let ground = ground_correspondences(&map, &rec.correspondences, 0.15);
             let h = GroundHomography::fit(&rec.intrinsics, &ground).map_err(|e| bad(format!("camera {:?}: ground homography: {e}", rec.id)))?;
