@@ -54,7 +54,7 @@ pub struct FusionConfig {
     pub speed_std: f64,
     /// An object not updated for this long coasts with decaying velocity, s. Default 0.5.
     pub coast_after: f64,
-    /// Velocity decay time constant while coasting, s. Default 1.5.
+    /// Velocity decay time constant while coasting, s. Default 3.
     pub velocity_tau: f64,
     /// Squared Mahalanobis gate (3 dof, 99.9 %). Default 16.3.
     pub gate_chi2: f64,
@@ -103,7 +103,7 @@ impl Default for FusionConfig {
             vertical_accel: 0.1,
             speed_std: 1.5,
             coast_after: 0.5,
-            velocity_tau: 1.5,
+            velocity_tau: 3.0,
             gate_chi2: 16.3,
             person_gate: 2.0,
             machine_gate: 5.0,
@@ -133,7 +133,7 @@ impl FusionConfig {
             self.predicted_after = self.predicted_after.max(1.5 * period);
             self.coast_after = self.coast_after.max(2.5 * period);
             self.tentative_timeout = self.tentative_timeout.max(3.0 * period);
-            self.report_coast = self.report_coast.max(2.0 * period);
+            self.report_coast = self.report_coast.max(period);
             self.sync_window = 0.6 * period;
             // Below ~10 fps people move a box width between frames and the per-camera tracker's
             // identities become guesses: let 3D evidence decide (WILDTRACK at 2 Hz: IDF1 0.73 with
