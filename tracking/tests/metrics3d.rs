@@ -5,17 +5,7 @@ use sitetwin_tracking::io::objects::{FusedObject, ObjectsLine, method};
 use sitetwin_tracking::metrics3d::{Eval3dConfig, evaluate};
 
 fn obj(id: &str, class: &str, p: [f64; 3]) -> FusedObject {
-    FusedObject {
-        id: id.into(),
-        class: class.into(),
-        position: p,
-        covariance: None,
-        velocity: None,
-        method: method::RAYMARCH.into(),
-        predicted: false,
-        degraded: false,
-        sources: vec![],
-    }
+    FusedObject::at(id, class, p, method::RAYMARCH)
 }
 
 fn line(t: f64, objects: Vec<FusedObject>) -> ObjectsLine {

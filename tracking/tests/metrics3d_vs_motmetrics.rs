@@ -13,17 +13,7 @@ use sitetwin_tracking::io::objects::{FusedObject, ObjectsLine, method};
 use sitetwin_tracking::metrics3d::{Eval3dConfig, evaluate};
 
 fn obj(id: String, p: [f64; 3]) -> FusedObject {
-    FusedObject {
-        id,
-        class: "person".into(),
-        position: p,
-        covariance: None,
-        velocity: None,
-        method: method::RAYMARCH.into(),
-        predicted: false,
-        degraded: false,
-        sources: vec![],
-    }
+    FusedObject::at(id, "person", p, method::RAYMARCH)
 }
 
 /// Ten workers on crossing straight paths; hypotheses with noise, an id per worker that is

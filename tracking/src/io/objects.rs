@@ -67,6 +67,14 @@ pub struct FusedObject {
     pub sources: Vec<ObjectSource>,
 }
 
+impl FusedObject {
+    /// An object with a position and nothing else known: no covariance or velocity, not predicted
+    /// or degraded, no sources.
+    pub fn at(id: impl Into<String>, class: impl Into<String>, position: [f64; 3], method: &str) -> Self {
+        FusedObject { id: id.into(), class: class.into(), position, covariance: None, velocity: None, method: method.to_string(), predicted: false, degraded: false, sources: Vec::new() }
+    }
+}
+
 /// One fusion step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
