@@ -4,8 +4,8 @@
 //! `../shared/data/wildtrack` is absent.
 //!
 //! The position bound is the target (median ≤ 0.15 m), which is met; the identity bounds are
-//! regression floors at the figures measured when this was written (MOTA 0.80 / IDF1 0.82 clean,
-//! 0.63–0.66 / 0.70 perturbed), below the targets (0.85 / 0.90), which are not met yet.
+//! regression floors below the figures measured when this was written (MOTA 0.86 / IDF1 0.88 clean,
+//! 0.69–0.70 / 0.70–0.74 perturbed); the IDF1 target (0.90) is not met yet.
 
 use std::path::PathBuf;
 use std::process::Command;
