@@ -29,7 +29,7 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");
     }
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs })
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes: Arc::new(crate::twin::Changes::default()) })
 }
 
 /// Runs the server until a shutdown signal.

@@ -16,3 +16,4 @@ pub mod metrics;
 pub mod storage;
 pub mod synth;
 pub mod timestamps;
+pub mod twin;

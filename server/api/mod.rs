@@ -40,6 +40,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Background work queue.
     pub jobs: Jobs,
+    /// Notices that a site's cameras or map changed.
+    pub changes: Arc<crate::twin::Changes>,
 }
 
 #[derive(OpenApi)]
