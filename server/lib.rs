@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod files;
 pub mod ids;
+pub mod ingest;
 pub mod jobs;
 pub mod metrics;
 pub mod storage;

@@ -8,7 +8,10 @@ use super::{Backend, Db, StorageError};
 
 /// The migrations, in order. Append only: never edit one that has shipped.
 const MIGRATIONS: &[(i64, &str, &str)] =
-    &[(1, "foundation", include_str!("../../migrations/0001_foundation.sql"))];
+    &[
+        (1, "foundation", include_str!("../../migrations/0001_foundation.sql")),
+        (5, "ingest", include_str!("../../migrations/0005_ingest.sql")),
+    ];
 
 pub(super) async fn run(db: &Db) -> Result<(), StorageError> {
     let pool = db.pool();

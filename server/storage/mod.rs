@@ -5,6 +5,7 @@
 //! against both. Each resource has its own module with its row type and queries.
 
 pub mod clouds;
+pub mod ingest;
 mod migrate;
 pub mod sites;
 pub mod tokens;

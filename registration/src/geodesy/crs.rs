@@ -166,6 +166,11 @@ impl SiteFrame {
         Point3::from(ecef_to_enu_rotation(&self.origin) * (geodetic_to_ecef(g) - o))
     }
 
+    /// The geodetic (WGS84) position of a site-frame point: the inverse of [`SiteFrame::from_geodetic`].
+    pub fn to_geodetic(&self, p: &Point3<f64>) -> Geodetic {
+        ecef_to_geodetic(&super::ecef::enu_to_ecef(&self.origin, p))
+    }
+
     /// Converts points from `crs` into the site frame. Errors on non-finite input.
     pub fn from_crs(&self, crs: &Crs, points: &[Point3<f64>]) -> Result<Vec<Point3<f64>>> {
         let o = geodetic_to_ecef(&self.origin);
@@ -487,5 +492,16 @@ mod tests {
         let b = site.from_crs(&Crs::from_epsg(4978).unwrap(), &[ecef]).unwrap()[0];
         assert!((a - b).norm() < 1e-6);
         assert!(a.coords.norm() < 5_000.0);
+    }
+
+    #[test]
+    fn site_frame_to_geodetic_inverts_from_geodetic() {
+        let site = SiteFrame::new(Geodetic { lat: 38.88, lon: -76.56, h: 12.0 }).unwrap();
+        for p in [Point3::new(0.0, 0.0, 0.0), Point3::new(150.0, -200.0, 8.5), Point3::new(-3_000.0, 2_500.0, -40.0)] {
+            let back = site.from_geodetic(&site.to_geodetic(&p));
+            assert!((back - p).norm() < 1e-6, "{p} -> {back}");
+        }
+        let g = site.to_geodetic(&Point3::origin());
+        assert!((g.lat - 38.88).abs() < 1e-12 && (g.lon + 76.56).abs() < 1e-12 && (g.h - 12.0).abs() < 1e-6);
     }
 }

@@ -37,6 +37,7 @@ pub enum Cadence {
 }
 
 /// One camera of the site.
+#[derive(Debug, Clone)]
 pub struct CameraSetup {
     /// Its name (`id` in `cameras.json`).
     pub name: String,
@@ -105,6 +106,8 @@ pub struct SitePipeline {
     pending_t: Option<f64>,
     next_tick: Option<f64>,
     stats: PipelineStats,
+    tracker: TrackerConfig,
+    fps: f64,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -180,7 +183,55 @@ impl SitePipeline {
             pending_t: None,
             next_tick: None,
             stats: PipelineStats::default(),
+            tracker: config.tracker,
+            fps: config.fps,
         })
+    }
+
+    /// Adds a camera (a live site gains one); returns its index.
+    pub fn add_camera(&mut self, setup: CameraSetup) -> Result<usize> {
+        self.check_ground(&setup)?;
+        let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
+        self.cameras.push(CameraStage { setup, tracker, last_frame: None });
+        Ok(self.cameras.len() - 1)
+    }
+
+    /// Replaces camera `index` (recalibrated): its tracker starts afresh and its tracks are unbound
+    /// from the fused objects, which live on if other cameras see them.
+    pub fn replace_camera(&mut self, index: usize, setup: CameraSetup) -> Result<()> {
+        if index >= self.cameras.len() {
+            return Err(TrackingError::Input(format!("camera index {index} of {}", self.cameras.len())));
+        }
+        self.check_ground(&setup)?;
+        let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
+        let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None });
+        let ended: Vec<u64> = old.tracker.tracks().map(|k| k.id()).collect();
+        self.fusion.tracks_ended(index, &ended);
+        Ok(())
+    }
+
+    /// Restarts camera `index`'s tracker with its current setup (the camera restarted, or it left
+    /// the site and its tracks must be unbound).
+    pub fn reset_camera(&mut self, index: usize) -> Result<()> {
+        let setup = self.cameras.get(index).map(|c| c.setup.clone()).ok_or_else(|| TrackingError::Input(format!("camera index {index} of {}", self.cameras.len())))?;
+        self.replace_camera(index, setup)
+    }
+
+    /// Swaps the site map (a new map version) for the frames that follow.
+    pub fn set_map(&mut self, map: Arc<SurfaceMap>) {
+        self.map = Some(map);
+    }
+
+    fn check_ground(&self, setup: &CameraSetup) -> Result<()> {
+        if self.method == Method::Homography && setup.homography.is_none() {
+            return Err(TrackingError::Input(format!("camera {:?} has no ground homography", setup.name)));
+        }
+        Ok(())
+    }
+
+    /// The last frame number processed for camera `index`.
+    pub fn last_frame(&self, index: usize) -> Option<u64> {
+        self.cameras.get(index).and_then(|c| c.last_frame)
     }
 
     /// Camera names, by index.
@@ -217,7 +268,9 @@ impl SitePipeline {
         Ok(steps)
     }
 
-    /// End of input: releases and processes what is held, and emits the last step.
+    /// End of input, or a pause in it (a live site whose cameras went quiet): releases and processes
+    /// what is held and emits the last step. Pushing more frames afterwards carries on; a frame older
+    /// than what was released then counts as late.
     pub fn finish(&mut self) -> Result<Vec<Step>> {
         let mut steps = Vec::new();
         for r in self.buffer.flush() {

@@ -1,0 +1,268 @@
+//! A site's live pipeline (`ingest::runner`) driven by the synthetic site through an in-memory
+//! source: it must place people as well as the offline `fuse` path does on the same frames, pick up
+//! after a restart from its ingest log without repeating or skipping steps, and survive a camera
+//! that restarts its frame count.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use sitetwin::ingest::{IncomingFrame, LiveCamera, LiveMap, RunnerConfig, SiteSource, StoredObject, runner};
+use sitetwin::storage::ingest::{LoggedFrame, ReplayCursor};
+use sitetwin::synth::{Scale, SynthConfig, generate};
+use sitetwin::twin::{Changes, FusedStep};
+use sitetwin_registration::geodesy::Geodetic;
+use sitetwin_registration::io::read_file;
+use sitetwin_tracking::camera::CamerasFile;
+use sitetwin_tracking::io::objects::{self, FusedObject, ObjectSource, ObjectsLine};
+use sitetwin_tracking::io::{FrameDetections, jsonl};
+use sitetwin_tracking::metrics3d::{Eval3dConfig, evaluate};
+use sitetwin_tracking::multiview::{CameraFrame, CameraSetup, Method, PipelineConfig, SitePipeline};
+use sitetwin_tracking::surface::{SurfaceConfig, SurfaceMap};
+
+struct Scenario {
+    dir: PathBuf,
+    cameras: Vec<LiveCamera>,
+    map: Arc<SurfaceMap>,
+    /// (camera id, frame, line) in file order.
+    frames: Vec<(String, FrameDetections, String)>,
+    truth: Vec<ObjectsLine>,
+}
+
+fn scenario() -> &'static Scenario {
+    static S: OnceLock<Scenario> = OnceLock::new();
+    S.get_or_init(|| {
+        let dir = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join("ingest-runner-seed2");
+        let mut cfg = SynthConfig::for_scale(Scale::Small);
+        cfg.seed = 2;
+        generate(&cfg, &dir, true).expect("generate");
+        let file = CamerasFile::parse(&std::fs::read_to_string(dir.join("cameras.json")).unwrap(), "cameras.json").unwrap();
+        let cameras = file
+            .cameras
+            .iter()
+            .map(|rec| LiveCamera {
+                id: format!("cam_{}", rec.id),
+                setup: CameraSetup {
+                    name: rec.id.clone(),
+                    camera: rec.camera().unwrap().expect("synthetic cameras carry extrinsics"),
+                    homography: None,
+                },
+                revision: 1,
+            })
+            .collect();
+        let (cloud, _) = read_file(&dir.join("map.laz")).unwrap();
+        let map = Arc::new(SurfaceMap::build(&cloud.points, SurfaceConfig::default()).unwrap());
+        let text = std::fs::read_to_string(dir.join("detections.jsonl")).unwrap();
+        let parsed = jsonl::parse_all(&text, "detections.jsonl").unwrap();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        let frames = parsed.into_iter().zip(lines).map(|((cam, f), l)| (format!("cam_{cam}"), f, l.to_string())).collect();
+        let truth = objects::parse(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap(), "truth.jsonl").unwrap();
+        Scenario { dir, cameras, map, frames, truth }
+    })
+}
+
+/// The server's view of the site, in memory: what the runner reads.
+struct MemorySource {
+    cameras: Mutex<Vec<LiveCamera>>,
+    map: Arc<SurfaceMap>,
+    log: Mutex<Vec<LoggedFrame>>,
+    last_stored_us: Mutex<Option<i64>>,
+    stored: Mutex<Vec<Arc<FusedStep>>>,
+}
+
+impl SiteSource for MemorySource {
+    fn origin(&self, _: &str) -> Result<Option<Geodetic>, String> {
+        Ok(Some(Geodetic { lat: 38.88, lon: -76.56, h: 0.0 }))
+    }
+    fn cameras(&self, _: &str) -> Result<Vec<LiveCamera>, String> {
+        Ok(self.cameras.lock().unwrap().clone())
+    }
+    fn map(&self, _: &str) -> Result<Option<LiveMap>, String> {
+        Ok(Some(LiveMap { version: 1, surface: self.map.clone() }))
+    }
+    fn last_stored_us(&self, _: &str) -> Result<Option<i64>, String> {
+        Ok(*self.last_stored_us.lock().unwrap())
+    }
+    fn stored_at(&self, _: &str, t_us: i64) -> Result<Vec<StoredObject>, String> {
+        let stored = self.stored.lock().unwrap();
+        Ok(stored
+            .iter()
+            .filter(|s| s.t_micros() == t_us)
+            .flat_map(|s| s.objects.iter())
+            .map(|o| StoredObject { id: o.id.clone(), class: o.class.clone(), position: o.position })
+            .collect())
+    }
+    fn replay(&self, _: &str, from_us: i64, after: Option<&ReplayCursor>, limit: usize) -> Result<Vec<LoggedFrame>, String> {
+        let mut rows: Vec<LoggedFrame> = self.log.lock().unwrap().iter().filter(|f| f.t_us >= from_us).cloned().collect();
+        rows.sort_by(|a, b| (a.t_us, &a.camera_id, a.frame).cmp(&(b.t_us, &b.camera_id, b.frame)));
+        if let Some(c) = after {
+            rows.retain(|f| (f.t_us, &f.camera_id, f.frame) > (c.t_us, &c.camera_id, c.frame));
+        }
+        rows.truncate(limit);
+        Ok(rows)
+    }
+}
+
+fn source(s: &Scenario) -> Arc<MemorySource> {
+    Arc::new(MemorySource {
+        cameras: Mutex::new(s.cameras.clone()),
+        map: s.map.clone(),
+        log: Mutex::new(Vec::new()),
+        last_stored_us: Mutex::new(None),
+        stored: Mutex::new(Vec::new()),
+    })
+}
+
+fn logged(camera: &str, f: &FrameDetections, line: &str) -> LoggedFrame {
+    LoggedFrame {
+        site_id: "site_test".into(),
+        camera_id: camera.into(),
+        frame: f.frame,
+        t_us: (f.t.unwrap() * 1e6).round() as i64,
+        line: line.into(),
+    }
+}
+
+/// Runs a runner over `frames` (logging each first, as the server does) and returns its steps.
+async fn run(src: Arc<MemorySource>, frames: &[(String, FrameDetections, String)], config: RunnerConfig) -> Vec<Arc<FusedStep>> {
+    let changes = Changes::default();
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel(1 << 16);
+    let handle = runner::spawn("site_test".into(), src.clone(), changes.watch("site_test"), config, out_tx, tokio::runtime::Handle::current());
+    for chunk in frames.chunks(50) {
+        src.log.lock().unwrap().extend(chunk.iter().map(|(c, f, l)| logged(c, f, l)));
+        let batch = chunk.iter().map(|(c, f, _)| IncomingFrame { camera_id: c.clone(), frame: f.clone() }).collect();
+        handle.tx.send(batch).await.unwrap();
+    }
+    let mut steps = Vec::new();
+    // The runner flushes its re-ordering window once the input pauses.
+    while let Ok(Some(step)) = tokio::time::timeout(std::time::Duration::from_secs(3), out_rx.recv()).await {
+        steps.push(step);
+    }
+    drop(handle);
+    steps
+}
+
+fn as_lines(steps: &[Arc<FusedStep>]) -> Vec<ObjectsLine> {
+    steps
+        .iter()
+        .map(|s| ObjectsLine {
+            t: s.t,
+            objects: s
+                .objects
+                .iter()
+                .map(|o| FusedObject {
+                    id: o.id.clone(),
+                    class: o.class.clone(),
+                    position: o.position,
+                    covariance: Some(o.covariance),
+                    velocity: Some(o.velocity),
+                    method: o.method.clone(),
+                    predicted: o.predicted,
+                    degraded: o.degraded,
+                    sources: o.sources.iter().map(|r| ObjectSource { camera: r.camera.clone(), track: r.track }).collect(),
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+fn score(lines: &[ObjectsLine]) -> (f64, f64) {
+    let cfg = Eval3dConfig { class: Some("person".into()), ..Eval3dConfig::default() };
+    let r = evaluate(&scenario().truth, lines, &cfg).unwrap();
+    (r.ate.mean, r.identity.idf1)
+}
+
+/// The offline path on the same frames (what `sitetwin fuse` does).
+fn offline(s: &Scenario) -> Vec<ObjectsLine> {
+    let index: HashMap<&str, usize> = s.cameras.iter().enumerate().map(|(i, c)| (c.id.as_str(), i)).collect();
+    let mut p =
+        SitePipeline::new(s.cameras.iter().map(|c| c.setup.clone()).collect(), Some(s.map.clone()), PipelineConfig::new(Method::Raymarch, 10.0))
+            .unwrap();
+    let mut steps = Vec::new();
+    for (cam, f, _) in &s.frames {
+        steps.extend(p.push(CameraFrame { camera: index[cam.as_str()], frame: f.frame, t: f.t.unwrap(), detections: f.detections.clone() }).unwrap());
+    }
+    steps.extend(p.finish().unwrap());
+    steps
+        .iter()
+        .map(|st| ObjectsLine {
+            t: st.t,
+            objects: st
+                .objects
+                .iter()
+                .map(|o| FusedObject::at(o.id.to_string(), o.class.clone(), [o.position.x, o.position.y, o.position.z], o.method))
+                .collect(),
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn live_pipeline_places_people_as_well_as_offline_fuse() {
+    let s = scenario();
+    let steps = run(source(s), &s.frames, RunnerConfig::default()).await;
+    assert!(!steps.is_empty());
+    assert!(steps.windows(2).all(|w| w[0].t < w[1].t), "steps strictly in time order");
+    assert!(steps.iter().all(|st| st.map_version == Some(1)));
+    let ids: std::collections::HashSet<&str> = steps.iter().flat_map(|st| st.objects.iter().map(|o| o.id.as_str())).collect();
+    assert!(ids.iter().all(|id| id.starts_with("obj_")));
+    let (ate, idf1) = score(&as_lines(&steps));
+    let (ate_off, idf1_off) = score(&offline(s));
+    eprintln!("live: ATE {ate:.3} m, IDF1 {idf1:.3}; offline fuse: ATE {ate_off:.3} m, IDF1 {idf1_off:.3} ({})", s.dir.display());
+    assert!(ate <= ate_off + 0.03, "live ATE {ate} vs offline {ate_off}");
+    assert!(idf1 >= idf1_off - 0.05, "live IDF1 {idf1} vs offline {idf1_off}");
+    // WGS84 agrees with the site frame at the origin's scale (1e-5° is about a metre).
+    let o = &steps[steps.len() / 2].objects[0];
+    assert!((o.wgs84[0] - 38.88).abs() < 0.01 && (o.wgs84[1] + 76.56).abs() < 0.01);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_runner_replays_its_log_and_continues_without_gaps_or_repeats() {
+    let s = scenario();
+    let cut = s.frames.len() / 2;
+    let src = source(s);
+    let first = run(src.clone(), &s.frames[..cut], RunnerConfig::default()).await;
+    let stored_until = first.last().unwrap().t_micros();
+    // The server died after storing `first`; a new runner starts from the log.
+    *src.last_stored_us.lock().unwrap() = Some(stored_until);
+    *src.stored.lock().unwrap() = first.clone();
+    let second = run(src.clone(), &s.frames[cut..], RunnerConfig::default()).await;
+    assert!(second.first().unwrap().t_micros() > stored_until, "no step is emitted twice");
+    let all: Vec<Arc<FusedStep>> = first.iter().chain(&second).cloned().collect();
+    assert!(all.windows(2).all(|w| w[0].t < w[1].t));
+    let gaps = all.windows(2).filter(|w| w[1].t - w[0].t > 0.15).count();
+    assert_eq!(gaps, 0, "steps every 0.1 s across the restart");
+    let (ate, idf1) = score(&as_lines(&all));
+    let (ate_once, idf1_once) = score(&as_lines(&run(source(s), &s.frames, RunnerConfig::default()).await));
+    eprintln!("across a restart: ATE {ate:.3} m, IDF1 {idf1:.3}; uninterrupted ATE {ate_once:.3} m, IDF1 {idf1_once:.3}");
+    assert!(ate <= ate_once + 0.03);
+    // The replayed objects took their stored ids back: identities survive the restart.
+    assert!(idf1 >= idf1_once - 0.05, "IDF1 {idf1} across the restart vs {idf1_once}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_camera_that_restarts_its_frame_count_keeps_being_fused() {
+    let s = scenario();
+    let cam = &s.cameras[0].id;
+    // From half way, cam 0 counts frames from 0 again.
+    let half_t = s.frames[s.frames.len() / 2].1.t.unwrap();
+    let frames: Vec<_> = s
+        .frames
+        .iter()
+        .map(|(c, f, l)| {
+            let mut f = f.clone();
+            if c == cam && f.t.unwrap() >= half_t {
+                f.frame -= (half_t * 10.0).round() as u64 - 1;
+            }
+            (c.clone(), f, l.clone())
+        })
+        .collect();
+    let steps = run(source(s), &frames, RunnerConfig::default()).await;
+    let late_sources = steps
+        .iter()
+        .filter(|st| st.t > half_t + 2.0)
+        .flat_map(|st| st.objects.iter())
+        .flat_map(|o| &o.sources)
+        .filter(|r| &r.camera_id == cam)
+        .count();
+    assert!(late_sources > 0, "camera 0 still contributes after its restart");
+}
