@@ -6,6 +6,7 @@
 //! store and the live hub). At start-up every site with logged frames gets its pipeline back, which
 //! replays what the store does not have yet.
 
+pub mod lines;
 pub mod log;
 pub mod output;
 pub mod runner;
