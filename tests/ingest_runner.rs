@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use sitetwin::ingest::{IncomingFrame, LiveCamera, LiveMap, RunnerConfig, SiteSource, StoredObject, runner};
+use sitetwin::ingest::{IncomingFrame, LiveCamera, LiveMap, RunnerConfig, SiteSource, SiteState, StoredObject, runner};
 use sitetwin::storage::ingest::{LoggedFrame, ReplayCursor};
 use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin::twin::{Changes, FusedStep};
@@ -71,8 +71,8 @@ struct MemorySource {
 }
 
 impl SiteSource for MemorySource {
-    fn origin(&self, _: &str) -> Result<Option<Geodetic>, String> {
-        Ok(Some(Geodetic { lat: 38.88, lon: -76.56, h: 0.0 }))
+    fn site(&self, _: &str) -> Result<SiteState, String> {
+        Ok(SiteState::Origin(Geodetic { lat: 38.88, lon: -76.56, h: 0.0 }))
     }
     fn cameras(&self, _: &str) -> Result<Vec<LiveCamera>, String> {
         Ok(self.cameras.lock().unwrap().clone())

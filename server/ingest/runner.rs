@@ -20,7 +20,7 @@ use sitetwin_tracking::multiview::{Cadence, CameraFrame, Method, PipelineConfig,
 use tokio::sync::{mpsc, watch};
 
 use super::output::{ObjectIds, fused_step};
-use super::source::{LiveCamera, LiveMap, SiteSource};
+use super::source::{LiveCamera, LiveMap, SiteSource, SiteState};
 use crate::storage::ingest::ReplayCursor;
 use crate::twin::{FusedStep, Generation};
 
@@ -202,11 +202,20 @@ impl Runner {
 
     /// Brings cameras and map up to date; starts the pipeline (with a replay) once it can.
     fn reload(&mut self) -> Result<(), Stop> {
-        let origin = self.source.origin(&self.site_id).map_err(|e| self.transient(e)).ok().flatten();
-        let Some(origin) = origin.or(self.frame.map(|f| f.origin)) else {
-            return Err(Stop::SiteGone);
-        };
-        self.frame = SiteFrame::new(origin).ok();
+        match self.source.site(&self.site_id) {
+            Ok(SiteState::Gone) => return Err(Stop::SiteGone),
+            Ok(SiteState::NoOrigin) => {
+                self.publish_status("waiting for a site origin", Some("give the site its WGS84 origin (PATCH /api/v1/sites/{id})".into()));
+                return Ok(());
+            }
+            Ok(SiteState::Origin(origin)) => self.frame = SiteFrame::new(origin).ok(),
+            Err(e) => {
+                self.transient(e);
+                if self.frame.is_none() {
+                    return Ok(());
+                }
+            }
+        }
         let cameras = match self.source.cameras(&self.site_id) {
             Ok(c) => c,
             Err(e) => {

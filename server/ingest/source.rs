@@ -31,6 +31,17 @@ pub struct LiveMap {
     pub surface: Arc<SurfaceMap>,
 }
 
+/// A site as the pipeline needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SiteState {
+    /// Deleted: the pipeline stops.
+    Gone,
+    /// It has no geodetic origin yet, so no WGS84 positions: the pipeline waits for one.
+    NoOrigin,
+    /// Its origin (the site frame is ENU there).
+    Origin(Geodetic),
+}
+
 /// An object as stored at one step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StoredObject {
@@ -50,8 +61,8 @@ impl std::fmt::Debug for LiveMap {
 
 /// See the module docs.
 pub trait SiteSource: Send + Sync + 'static {
-    /// The site's origin; `None` when the site no longer exists.
-    fn origin(&self, site_id: &str) -> Result<Option<Geodetic>, String>;
+    /// Whether the site exists and where its origin is.
+    fn site(&self, site_id: &str) -> Result<SiteState, String>;
     /// The site's calibrated cameras.
     fn cameras(&self, site_id: &str) -> Result<Vec<LiveCamera>, String>;
     /// The current map version, if the site has one.
