@@ -29,7 +29,15 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");
     }
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes: Arc::new(crate::twin::Changes::default()) })
+    Ok(AppState {
+        db,
+        files,
+        config: Arc::new(config),
+        metrics,
+        jobs,
+        changes: Arc::new(crate::twin::Changes::default()),
+        live: Arc::new(crate::live::LiveHub::default()),
+    })
 }
 
 /// Runs the server until a shutdown signal.
@@ -46,7 +54,19 @@ pub async fn serve(config: ServerConfig) -> Result<(), String> {
     tracing::info!(address = %local, backend = ?state.db.backend(), data_dir = %state.files.root().display(), "sitetwin is serving");
     eprintln!("sitetwin listening on http://{local}");
     let db = state.db.clone();
-    axum::serve(listener, api::app(state)).with_graceful_shutdown(shutdown_signal()).await.map_err(|e| e.to_string())?;
+    let live = state.live.clone();
+    let stop = {
+        let live = live.clone();
+        async move {
+            shutdown_signal().await;
+            // Upgraded websockets are not connections axum waits for: ask them to close.
+            live.shutdown();
+        }
+    };
+    axum::serve(listener, api::app(state)).with_graceful_shutdown(stop).await.map_err(|e| e.to_string())?;
+    if !live.drained(std::time::Duration::from_secs(2)).await {
+        tracing::warn!(clients = live.client_count(), "live clients did not close in time");
+    }
     db.close().await;
     tracing::info!("stopped");
     Ok(())

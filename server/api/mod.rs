@@ -3,10 +3,12 @@
 //! route cannot exist without being documented).
 
 pub mod auth;
+pub mod cameras;
 pub mod clouds;
 pub mod error;
 pub mod extract;
 mod health;
+mod live;
 mod middleware;
 pub mod sites;
 mod tokens;
@@ -42,6 +44,8 @@ pub struct AppState {
     pub jobs: Jobs,
     /// Notices that a site's cameras or map changed.
     pub changes: Arc<crate::twin::Changes>,
+    /// Fan-out of fused steps to live websocket clients.
+    pub live: Arc<crate::live::LiveHub>,
 }
 
 #[derive(OpenApi)]
@@ -71,6 +75,8 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(health::router())
         .merge(sites::router())
         .merge(clouds::router())
+        .merge(cameras::router())
+        .merge(live::router())
         .merge(tokens::router())
         .split_for_parts()
 }

@@ -174,7 +174,7 @@ async fn patch_site(
     Ok(axum::Json(site.into()))
 }
 
-/// Delete a site with all its clouds.
+/// Delete a site with all its clouds and cameras.
 #[utoipa::path(delete, path = "/api/v1/sites/{id}", tag = "sites", params(("id" = String, Path, description = "site id")),
     responses((status = 204), (status = 404, body = Problem)))]
 async fn delete_site(
@@ -183,6 +183,9 @@ async fn delete_site(
     ApiPath(id): ApiPath<String>,
 ) -> Result<StatusCode, ApiError> {
     let clouds = sites::delete(&state.db, &id).await?.ok_or_else(|| ApiError::not_found(format!("no site with id `{id}`")))?;
+    // Live clients of the site close; the live pipeline drops the site's cameras.
+    state.live.close_site(&id);
+    state.changes.cameras_changed(&id);
     let dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
     // The rows are gone (committed); the files follow. A crash here leaves orphans that start-up sweeps.
     tokio::task::spawn_blocking(move || {

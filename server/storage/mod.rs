@@ -4,6 +4,7 @@
 //! TEXT/BIGINT/DOUBLE PRECISION), so CI builds without a live database and one test suite runs
 //! against both. Each resource has its own module with its row type and queries.
 
+pub mod cameras;
 pub mod clouds;
 mod migrate;
 pub mod sites;

@@ -144,7 +144,7 @@ pub async fn set_origin_if_unset(db: &Db, id: &str, origin: Origin) -> Result<bo
     Ok(done.rows_affected() == 1)
 }
 
-/// Deletes a site and (by cascade) its clouds' rows; returns the ids of the clouds that were removed
+/// Deletes a site and its clouds' and cameras' rows; returns the ids of the clouds that were removed
 /// so their files can be deleted, or `None` when the site did not exist.
 pub async fn delete(db: &Db, id: &str) -> Result<Option<Vec<String>>, StorageError> {
     let mut tx = db.pool().begin().await?;
@@ -158,6 +158,7 @@ pub async fn delete(db: &Db, id: &str) -> Result<Option<Vec<String>>, StorageErr
     // Explicit rather than relying on ON DELETE CASCADE alone, so the behaviour does not hinge on
     // SQLite's per-connection foreign_keys pragma.
     sqlx::query("DELETE FROM clouds WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM cameras WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
     let gone = sqlx::query("DELETE FROM sites WHERE id = $1").bind(id).execute(&mut *tx).await?;
     if gone.rows_affected() == 0 {
         return Ok(None);

@@ -3,8 +3,10 @@
 //!
 //! These types are the seam between the parts of the live path: the per-site pipeline produces
 //! `FusedStep`s, the object store persists them and the live hub fans them out, each holding the same
-//! `Arc` so a step is built once however many consumers it has.
+//! `Arc` so a step is built once however many consumers it has. [`camera_setup`] turns a posted
+//! camera entry into the calibrated camera the pipeline uses.
 
+pub mod camera_setup;
 mod changes;
 mod step;
 
