@@ -1,0 +1,261 @@
+//! The live websocket against a served router on a loopback port, with a real websocket client:
+//! snapshot then steps in order, a client that never reads holding back neither `publish` nor
+//! another client, filters, refusals before the upgrade, clean closes, and the `access_token` form
+//! of authentication.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use common::{Backend, TestApp, json_request, request};
+use futures_util::{SinkExt, StreamExt};
+use serde_json::{Value, json};
+use sitetwin::storage::tokens::{self, Role};
+use sitetwin::twin::{FusedPosition, FusedStep, SourceRef};
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::{self, Message, client::IntoClientRequest};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+type Client = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+/// Longest a test waits for one message (far above what a step takes; only a hang reaches it).
+const PATIENCE: Duration = Duration::from_secs(10);
+
+/// Serves the app on 127.0.0.1:0; returns the address.
+async fn serve(app: &TestApp) -> std::net::SocketAddr {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let router = sitetwin::api::app(app.state.clone());
+    tokio::spawn(async move { axum::serve(listener, router).await.unwrap() });
+    addr
+}
+
+async fn new_site(app: &TestApp, name: &str) -> String {
+    let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": name}))).await;
+    assert_eq!(s, 201);
+    site["id"].as_str().unwrap().to_string()
+}
+
+async fn connect(addr: std::net::SocketAddr, path: &str) -> Client {
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await.unwrap_or_else(|e| panic!("connect {path}: {e}"));
+    ws
+}
+
+/// The HTTP status a refused handshake got.
+async fn refused(addr: std::net::SocketAddr, path: &str) -> u16 {
+    match tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await {
+        Err(tungstenite::Error::Http(response)) => response.status().as_u16(),
+        Ok(_) => panic!("{path} was accepted"),
+        Err(e) => panic!("{path}: {e}"),
+    }
+}
+
+/// The next text message as JSON (pings are answered by the client library on read).
+async fn next_json(ws: &mut Client) -> Value {
+    loop {
+        let msg = tokio::time::timeout(PATIENCE, ws.next()).await.expect("a message in time").expect("stream open").expect("no error");
+        match msg {
+            Message::Text(t) => return serde_json::from_str(&t).unwrap(),
+            Message::Ping(_) | Message::Pong(_) => continue,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+/// The close frame's code, once the server closes.
+async fn close_code(ws: &mut Client) -> u16 {
+    loop {
+        match tokio::time::timeout(PATIENCE, ws.next()).await.expect("a close in time") {
+            Some(Ok(Message::Close(Some(frame)))) => return u16::from(frame.code),
+            Some(Ok(Message::Close(None))) => panic!("a close without a code"),
+            Some(Ok(_)) => continue,
+            other => panic!("expected a close frame, got {other:?}"),
+        }
+    }
+}
+
+fn object(id: usize, class: &str, x: f64, y: f64) -> FusedPosition {
+    FusedPosition {
+        id: format!("obj_{id}"),
+        class: class.into(),
+        position: [x, y, 0.25],
+        wgs84: [37.5 + y * 1e-5, 127.0 + x * 1e-5, 40.25],
+        covariance: [[0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.04]],
+        velocity: [1.0, 0.0, 0.0],
+        method: "raymarch".into(),
+        predicted: false,
+        degraded: false,
+        sources: vec![SourceRef { camera_id: "cam_x".into(), camera: "gate".into(), track: id as u64 }],
+    }
+}
+
+fn step(site: &str, t: f64, objects: Vec<FusedPosition>) -> Arc<FusedStep> {
+    Arc::new(FusedStep { site_id: site.into(), t, map_version: Some(1), objects })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn snapshot_then_every_step_in_order() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let addr = serve(&app).await;
+    let site = new_site(&app, "yard").await;
+    let mut ws = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+    let snap = next_json(&mut ws).await;
+    assert_eq!((snap["type"].as_str(), snap["seq"].as_u64(), snap["site_id"].as_str()), (Some("snapshot"), Some(0), Some(site.as_str())));
+    assert_eq!(snap["objects"], json!([]));
+
+    for i in 1..=5u64 {
+        let s = step(&site, 100.0 + i as f64, vec![object(1, "person", i as f64, 2.0), object(2, "truck", 20.0, 3.0)]);
+        app.state.live.publish(s.clone());
+        let m = next_json(&mut ws).await;
+        assert_eq!((m["type"].as_str(), m["seq"].as_u64(), m["t"].as_f64()), (Some("step"), Some(i), Some(s.t)));
+        assert!(m.get("skipped").is_none(), "{m}");
+        // Each object as FusedPosition: site frame and WGS84.
+        let mut expected = serde_json::to_value(&*s).unwrap();
+        expected["type"] = json!("step");
+        expected["seq"] = json!(i);
+        assert_eq!(m, expected);
+        assert_eq!(m["objects"][0]["wgs84"][0].as_f64(), Some(37.5 + 2.0 * 1e-5));
+    }
+    // A newcomer's snapshot is the latest step.
+    let mut late = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+    let snap = next_json(&mut late).await;
+    assert_eq!((snap["type"].as_str(), snap["seq"].as_u64(), snap["t"].as_f64()), (Some("snapshot"), Some(5), Some(105.0)));
+    assert_eq!(snap["objects"].as_array().unwrap().len(), 2);
+    // Other sites' steps do not reach this site's clients.
+    app.state.live.publish(step("site_other", 1.0, vec![]));
+    app.state.live.publish(step(&site, 106.0, vec![]));
+    assert_eq!(next_json(&mut late).await["t"].as_f64(), Some(106.0));
+    assert_eq!(next_json(&mut ws).await["seq"].as_u64(), Some(6));
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_never_reads_holds_back_no_one() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let addr = serve(&app).await;
+    let site = new_site(&app, "yard").await;
+    let path = format!("/api/v1/sites/{site}/live");
+    let mut stalled = connect(addr, &path).await;
+    assert_eq!(next_json(&mut stalled).await["type"], "snapshot");
+    let mut reader = connect(addr, &path).await;
+    assert_eq!(next_json(&mut reader).await["type"], "snapshot");
+
+    // ~200 kB a step; 150 steps are several times what loopback socket buffers hold, so the
+    // stalled client's connection is blocked long before the end.
+    let objects: Vec<FusedPosition> = (0..600).map(|i| object(i, "person", i as f64, 1.0)).collect();
+    let steps = 150u64;
+    for i in 1..=steps {
+        app.state.live.publish(step(&site, i as f64, objects.clone()));
+        let m = next_json(&mut reader).await;
+        assert_eq!((m["seq"].as_u64(), m.get("skipped")), (Some(i), None), "the reading client gets every step");
+    }
+    // The stalled client, once it reads, gets what was buffered, then the newest step with the
+    // number it missed.
+    let mut seen = vec![];
+    loop {
+        let m = next_json(&mut stalled).await;
+        seen.push((m["seq"].as_u64().unwrap(), m["skipped"].as_u64().unwrap_or(0)));
+        if m["seq"].as_u64() == Some(steps) {
+            break;
+        }
+    }
+    assert!(seen.windows(2).all(|w| w[1].0 > w[0].0), "in order: {seen:?}");
+    let skipped: u64 = seen.iter().map(|s| s.1).sum();
+    assert!(skipped > 0, "a stalled client skips stale steps: {seen:?}");
+    assert_eq!(seen.len() as u64 + skipped, steps, "every step is either delivered or counted as skipped");
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn filters_apply_per_client_and_bad_ones_are_refused_before_the_upgrade() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let addr = serve(&app).await;
+    let site = new_site(&app, "yard").await;
+    let mut all = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+    let mut people = connect(addr, &format!("/api/v1/sites/{site}/live?class=person")).await;
+    let mut boxed = connect(addr, &format!("/api/v1/sites/{site}/live?class=person,truck&bbox=0,0,10,10")).await;
+    for ws in [&mut all, &mut people, &mut boxed] {
+        next_json(ws).await;
+    }
+    let objects = vec![object(1, "person", 1.0, 1.0), object(2, "truck", 5.0, 5.0), object(3, "person", 50.0, 1.0), object(4, "equipment", 2.0, 2.0)];
+    app.state.live.publish(step(&site, 1.0, objects));
+    let ids = |m: Value| -> Vec<String> { m["objects"].as_array().unwrap().iter().map(|o| o["id"].as_str().unwrap().to_string()).collect() };
+    assert_eq!(ids(next_json(&mut all).await), ["obj_1", "obj_2", "obj_3", "obj_4"]);
+    assert_eq!(ids(next_json(&mut people).await), ["obj_1", "obj_3"]);
+    let m = next_json(&mut boxed).await;
+    assert_eq!((m["type"].as_str(), m["seq"].as_u64(), m["t"].as_f64()), (Some("step"), Some(1), Some(1.0)));
+    assert_eq!(ids(m), ["obj_1", "obj_2"]);
+
+    for bad in ["?bbox=1,2,3", "?bbox=5,0,1,1", "?bbox=a,b,c,d", "?class=", "?class=person,,truck", "?colour=red"] {
+        assert_eq!(refused(addr, &format!("/api/v1/sites/{site}/live{bad}")).await, 400, "{bad}");
+    }
+    assert_eq!(refused(addr, "/api/v1/sites/site_nope/live").await, 404);
+    // A plain HTTP GET is told to use a websocket, as a problem document.
+    let (s, p) = app.json(request("GET", &format!("/api/v1/sites/{site}/live"))).await;
+    assert_eq!(s, 400, "{p}");
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_are_closed_cleanly_on_site_deletion_and_shutdown() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let addr = serve(&app).await;
+    let doomed = new_site(&app, "doomed").await;
+    let kept = new_site(&app, "kept").await;
+    let mut a = connect(addr, &format!("/api/v1/sites/{doomed}/live")).await;
+    let mut b = connect(addr, &format!("/api/v1/sites/{kept}/live")).await;
+    next_json(&mut a).await;
+    next_json(&mut b).await;
+    assert_eq!(app.state.live.client_count(), 2);
+
+    let (s, _) = app.json(request("DELETE", &format!("/api/v1/sites/{doomed}"))).await;
+    assert_eq!(s, 204);
+    assert_eq!(close_code(&mut a).await, 1000);
+    app.state.live.publish(step(&kept, 1.0, vec![]));
+    assert_eq!(next_json(&mut b).await["seq"].as_u64(), Some(1), "the other site's client carries on");
+
+    // The client answers pings while it reads; a client's own close ends its session too.
+    let mut c = connect(addr, &format!("/api/v1/sites/{kept}/live")).await;
+    next_json(&mut c).await;
+    c.send(Message::Close(None)).await.unwrap();
+
+    app.state.live.shutdown();
+    assert_eq!(close_code(&mut b).await, 1001);
+    assert!(app.state.live.drained(PATIENCE).await, "every session ended");
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn viewer_token_in_the_header_or_the_access_token_parameter() {
+    let app = TestApp::start_with(Backend::Sqlite, |c| c.no_auth = false).await.unwrap();
+    let addr = serve(&app).await;
+    let (_, viewer) = tokens::create(&app.state.db, Role::Viewer, None).await.unwrap();
+    let (_, ingest) = tokens::create(&app.state.db, Role::Ingest, None).await.unwrap();
+    let (s, site) = app
+        .json(
+            axum::http::Request::post("/api/v1/sites")
+                .header("authorization", format!("Bearer {ingest}"))
+                .header("content-type", "application/json")
+                .body(axum::body::Body::from(json!({"name": "yard"}).to_string()))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(s, 201);
+    let site = site["id"].as_str().unwrap();
+    let path = format!("/api/v1/sites/{site}/live");
+
+    assert_eq!(refused(addr, &path).await, 401);
+    assert_eq!(refused(addr, &format!("{path}?access_token=stk_not_a_real_token")).await, 401);
+    let mut by_query = connect(addr, &format!("{path}?class=person&access_token={viewer}")).await;
+    assert_eq!(next_json(&mut by_query).await["type"], "snapshot");
+
+    let mut req = format!("ws://{addr}{path}").into_client_request().unwrap();
+    req.headers_mut().insert("authorization", format!("Bearer {viewer}").parse().unwrap());
+    let (mut by_header, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+    assert_eq!(next_json(&mut by_header).await["type"], "snapshot");
+    // The query form is for websockets only.
+    let (s, _) = app.json(request("GET", &format!("/api/v1/sites?access_token={viewer}"))).await;
+    assert_eq!(s, 401);
+    app.finish().await;
+}
