@@ -120,8 +120,12 @@ fn validate_entry(record: CameraRecord) -> Result<CameraRecord, ApiError> {
     file.cameras.pop().ok_or_else(|| ApiError::internal("validated entry vanished"))
 }
 
-/// Calibrates (off the executor) and builds the row; a refused calibration is a 422.
-async fn prepare_row(id: String, site_id: String, record: CameraRecord, options: CalibrationOptions) -> Result<CameraRow, ApiError> {
+/// Checks the entry and its name, calibrates (off the executor) and builds the row for camera `id`
+/// of `site_id`; `except` is the camera being replaced, whose own name does not conflict.
+async fn checked_row(state: &AppState, id: String, site_id: &str, params: &CalibrateParams, record: CameraRecord, except: Option<&str>) -> Result<CameraRow, ApiError> {
+    let options = params.options()?;
+    let record = validate_entry(record)?;
+    refuse_taken_name(state, site_id, &record.id, except).await?;
     let (record, prepared) = tokio::task::spawn_blocking(move || {
         let prepared = camera_setup::prepare(&record, &options);
         (record, prepared)
@@ -129,7 +133,13 @@ async fn prepare_row(id: String, site_id: String, record: CameraRecord, options:
     .await
     .map_err(ApiError::internal)?;
     let prepared = prepared.map_err(ApiError::unprocessable)?;
-    CameraRow::new(id, site_id, record, prepared, now_micros()).map_err(ApiError::unprocessable)
+    CameraRow::new(id, site_id.to_string(), record, prepared, now_micros()).map_err(ApiError::unprocessable)
+}
+
+/// After a stored change: tell the live pipeline, and log what the calibration gave.
+fn stored(state: &AppState, row: &CameraRow, what: &'static str) {
+    state.changes.cameras_changed(&row.site_id);
+    tracing::info!(camera = %row.id, site = %row.site_id, name = %row.name, source = %row.report.source, rmse_px = ?row.report.rmse_px, "{what} camera");
 }
 
 async fn require_camera(state: &AppState, id: &str) -> Result<CameraRow, ApiError> {
@@ -158,13 +168,9 @@ async fn create_camera(
     ApiJson(record): ApiJson<CameraRecord>,
 ) -> Result<impl IntoResponse, ApiError> {
     require_site(&state, &site_id).await?;
-    let options = params.options()?;
-    let record = validate_entry(record)?;
-    refuse_taken_name(&state, &site_id, &record.id, None).await?;
-    let row = prepare_row(crate::ids::new_id("cam"), site_id.clone(), record, options).await?;
+    let row = checked_row(&state, crate::ids::new_id("cam"), &site_id, &params, record, None).await?;
     cameras::insert(&state.db, &row).await?;
-    state.changes.cameras_changed(&site_id);
-    tracing::info!(camera = %row.id, site = %site_id, name = %row.name, source = %row.report.source, rmse_px = ?row.report.rmse_px, "stored camera");
+    stored(&state, &row, "stored");
     let location = format!("/api/v1/cameras/{}", row.id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], axum::Json(Camera::from(row))))
 }
@@ -206,17 +212,13 @@ async fn put_camera(
     ApiJson(record): ApiJson<CameraRecord>,
 ) -> Result<axum::Json<Camera>, ApiError> {
     let old = require_camera(&state, &id).await?;
-    let options = params.options()?;
-    let record = validate_entry(record)?;
-    refuse_taken_name(&state, &old.site_id, &record.id, Some(&id)).await?;
-    let mut row = prepare_row(id.clone(), old.site_id.clone(), record, options).await?;
+    let mut row = checked_row(&state, id.clone(), &old.site_id, &params, record, Some(&id)).await?;
     row.created_us = old.created_us;
     row.updated_us = row.updated_us.max(old.updated_us);
     if !cameras::replace(&state.db, &row).await? {
         return Err(ApiError::not_found(format!("no camera with id `{id}` (it was deleted meanwhile)")));
     }
-    state.changes.cameras_changed(&row.site_id);
-    tracing::info!(camera = %row.id, site = %row.site_id, name = %row.name, source = %row.report.source, rmse_px = ?row.report.rmse_px, "replaced camera");
+    stored(&state, &row, "replaced");
     Ok(axum::Json(row.into()))
 }
 

@@ -92,6 +92,11 @@ fn encode<T: serde::Serialize>(value: &T) -> Result<String, StorageError> {
     serde_json::to_string(value).map_err(|e| StorageError::Database(sqlx::Error::Encode(e.into())))
 }
 
+/// The JSON columns, in column order: record, intrinsics, extrinsics, report, ground.
+fn json_columns(row: &CameraRow) -> Result<[String; 5], StorageError> {
+    Ok([encode(&row.record)?, encode(&row.intrinsics)?, encode(&row.extrinsics)?, encode(&row.report)?, encode(&row.ground)?])
+}
+
 fn from_row(row: &AnyRow) -> Result<CameraRow, sqlx::Error> {
     let record: CameraRecord = decode(row, "record_json")?;
     let intrinsics: Intrinsics = decode(row, "intrinsics_json")?;
@@ -122,15 +127,16 @@ fn name_taken(name: &str) -> String {
 
 /// Stores a new camera; [`StorageError::Conflict`] when the site already has one of that name.
 pub async fn insert(db: &Db, row: &CameraRow) -> Result<(), StorageError> {
+    let [record, intrinsics, extrinsics, report, ground] = json_columns(row)?;
     sqlx::query(concat!("INSERT INTO cameras (", camera_columns!(), ") VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)"))
         .bind(&row.id)
         .bind(&row.site_id)
         .bind(&row.name)
-        .bind(encode(&row.record)?)
-        .bind(encode(&row.intrinsics)?)
-        .bind(encode(&row.extrinsics)?)
-        .bind(encode(&row.report)?)
-        .bind(encode(&row.ground)?)
+        .bind(record)
+        .bind(intrinsics)
+        .bind(extrinsics)
+        .bind(report)
+        .bind(ground)
         .bind(row.created_us)
         .bind(row.updated_us)
         .execute(db.pool())
@@ -141,17 +147,18 @@ pub async fn insert(db: &Db, row: &CameraRow) -> Result<(), StorageError> {
 
 /// Replaces everything but the id, site and creation time; `false` when the camera does not exist.
 pub async fn replace(db: &Db, row: &CameraRow) -> Result<bool, StorageError> {
+    let [record, intrinsics, extrinsics, report, ground] = json_columns(row)?;
     let done = sqlx::query(
         "UPDATE cameras SET name = $2, record_json = $3, intrinsics_json = $4, extrinsics_json = $5, report_json = $6, \
          ground_json = $7, updated_us = $8 WHERE id = $1",
     )
     .bind(&row.id)
     .bind(&row.name)
-    .bind(encode(&row.record)?)
-    .bind(encode(&row.intrinsics)?)
-    .bind(encode(&row.extrinsics)?)
-    .bind(encode(&row.report)?)
-    .bind(encode(&row.ground)?)
+    .bind(record)
+    .bind(intrinsics)
+    .bind(extrinsics)
+    .bind(report)
+    .bind(ground)
     .bind(row.updated_us)
     .execute(db.pool())
     .await
