@@ -13,6 +13,7 @@ pub mod files;
 pub mod ids;
 pub mod ingest;
 pub mod jobs;
+pub mod live;
 pub mod metrics;
 pub mod storage;
 pub mod synth;
