@@ -7,6 +7,8 @@ use std::sync::Arc;
 use crate::api::{self, AppState};
 use crate::config::ServerConfig;
 use crate::files::DataDir;
+use crate::ingest::store_source::StoreSource;
+use crate::ingest::{Ingest, LogWriter};
 use crate::jobs::Jobs;
 use crate::metrics::Metrics;
 use crate::storage::{Db, tokens};
@@ -29,15 +31,31 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");
     }
-    Ok(AppState {
-        db,
-        files,
-        config: Arc::new(config),
-        metrics,
-        jobs,
-        changes: Arc::new(crate::twin::Changes::default()),
-        live: Arc::new(crate::live::LiveHub::default()),
-    })
+    let changes = Arc::new(crate::twin::Changes::default());
+    let live = Arc::new(crate::live::LiveHub::default());
+    let ingest = start_ingest(&db, &config, changes.clone(), live.clone()).await?;
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, ingest })
+}
+
+/// The ingest service, its consumer of fused steps, and the pipelines of sites with logged frames
+/// (which replay what was not fused before the last stop).
+async fn start_ingest(db: &Db, config: &ServerConfig, changes: Arc<crate::twin::Changes>, live: Arc<crate::live::LiveHub>) -> Result<Arc<Ingest>, String> {
+    let (steps_tx, mut steps_rx) = tokio::sync::mpsc::channel::<Arc<crate::twin::FusedStep>>(1024);
+    tokio::spawn(async move {
+        while let Some(step) = steps_rx.recv().await {
+            live.publish(step);
+        }
+    });
+    let source = StoreSource::new(db.clone(), tokio::runtime::Handle::current());
+    let ingest = Arc::new(Ingest::new(LogWriter::start(db.clone()), source, changes, config.pipeline.clone(), steps_tx));
+    let logged = crate::storage::ingest::sites_with_frames(db).await.map_err(|e| e.to_string())?;
+    for (site_id, _) in &logged {
+        ingest.start(site_id);
+    }
+    if !logged.is_empty() {
+        tracing::info!(sites = logged.len(), "restarted the live pipelines of sites with logged frames");
+    }
+    Ok(ingest)
 }
 
 /// Runs the server until a shutdown signal.

@@ -22,6 +22,8 @@ pub struct ServerConfig {
     /// The `sitetwin` executable that runs decoder-heavy jobs in a child process (`sitetwin convert`),
     /// so a decoder crash on a hostile file cannot take the server down. `None` runs them in-process.
     pub worker_exe: Option<PathBuf>,
+    /// Settings of every site's live pipeline (re-ordering window, fusion step, …).
+    pub pipeline: crate::ingest::RunnerConfig,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -38,6 +40,7 @@ impl ServerConfig {
             no_auth: false,
             background_workers: 1,
             worker_exe: None,
+            pipeline: crate::ingest::RunnerConfig::default(),
         }
     }
 
@@ -52,6 +55,13 @@ impl ServerConfig {
         }
         if self.max_upload_bytes == 0 {
             return Err("--max-upload-bytes must be greater than zero".into());
+        }
+        let p = &self.pipeline;
+        if !(p.reorder_window.is_finite() && (0.0..=10.0).contains(&p.reorder_window)) {
+            return Err(format!("--reorder-window must be between 0 and 10 seconds, got {}", p.reorder_window));
+        }
+        if p.fusion_step.is_some_and(|s| !(s.is_finite() && s > 0.0 && s <= 10.0)) {
+            return Err("--fusion-step must be a positive number of seconds up to 10 (or 0 for a step per input timestamp)".into());
         }
         if self.background_workers == 0 {
             return Err("at least one background worker is needed".into());

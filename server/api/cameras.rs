@@ -142,7 +142,7 @@ fn stored(state: &AppState, row: &CameraRow, what: &'static str) {
     tracing::info!(camera = %row.id, site = %row.site_id, name = %row.name, source = %row.report.source, rmse_px = ?row.report.rmse_px, "{what} camera");
 }
 
-async fn require_camera(state: &AppState, id: &str) -> Result<CameraRow, ApiError> {
+pub(super) async fn require_camera(state: &AppState, id: &str) -> Result<CameraRow, ApiError> {
     cameras::get(&state.db, id).await?.ok_or_else(|| ApiError::not_found(format!("no camera with id `{id}`")))
 }
 

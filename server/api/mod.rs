@@ -8,6 +8,7 @@ pub mod clouds;
 pub mod error;
 pub mod extract;
 mod health;
+mod ingest;
 mod live;
 mod middleware;
 pub mod sites;
@@ -46,6 +47,8 @@ pub struct AppState {
     pub changes: Arc<crate::twin::Changes>,
     /// Fan-out of fused steps to live websocket clients.
     pub live: Arc<crate::live::LiveHub>,
+    /// Camera ingest and the per-site live pipelines.
+    pub ingest: Arc<crate::ingest::Ingest>,
 }
 
 #[derive(OpenApi)]
@@ -78,6 +81,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(cameras::router())
         .merge(live::router())
         .merge(tokens::router())
+        .merge(ingest::router())
         .split_for_parts()
 }
 

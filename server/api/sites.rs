@@ -185,6 +185,7 @@ async fn delete_site(
     let clouds = sites::delete(&state.db, &id).await?.ok_or_else(|| ApiError::not_found(format!("no site with id `{id}`")))?;
     // Live clients of the site close; the live pipeline drops the site's cameras.
     state.live.close_site(&id);
+    state.ingest.forget(&id);
     state.changes.cameras_changed(&id);
     let dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
     // The rows are gone (committed); the files follow. A crash here leaves orphans that start-up sweeps.

@@ -11,6 +11,7 @@ pub mod log;
 pub mod output;
 pub mod runner;
 pub mod source;
+pub mod store_source;
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};

@@ -2,6 +2,8 @@
 //! sent straight into the router (no network), and the location of the shared real data.
 #![allow(dead_code)]
 
+pub mod ws;
+
 use std::path::{Path, PathBuf};
 
 use axum::body::Body;

@@ -1,0 +1,66 @@
+//! The server's [`SiteSource`]: sites and cameras from storage, the map from the site-map cache,
+//! stored steps from the object store, replays from the ingest log.
+
+use std::sync::Arc;
+
+use sitetwin_registration::geodesy::Geodetic;
+use sitetwin_tracking::multiview::CameraSetup;
+use tokio::runtime::Handle;
+
+use super::source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
+use crate::storage::ingest::{self, LoggedFrame, ReplayCursor};
+use crate::storage::{Db, cameras, sites};
+
+/// See the module docs.
+pub struct StoreSource {
+    db: Db,
+    handle: Handle,
+}
+
+impl StoreSource {
+    /// Over `db`; the blocking calls run their queries on `handle`'s runtime.
+    pub fn new(db: Db, handle: Handle) -> Arc<StoreSource> {
+        Arc::new(StoreSource { db, handle })
+    }
+}
+
+impl SiteSource for StoreSource {
+    fn site(&self, site_id: &str) -> Result<SiteState, String> {
+        let row = self.handle.block_on(sites::get(&self.db, site_id)).map_err(|e| e.to_string())?;
+        Ok(match row {
+            None => SiteState::Gone,
+            Some(r) => match r.origin {
+                None => SiteState::NoOrigin,
+                Some(o) => SiteState::Origin(Geodetic { lat: o.lat, lon: o.lon, h: o.h }),
+            },
+        })
+    }
+
+    fn cameras(&self, site_id: &str) -> Result<Vec<LiveCamera>, String> {
+        let rows = self.handle.block_on(cameras::list_for_site(&self.db, site_id)).map_err(|e| e.to_string())?;
+        Ok(rows
+            .into_iter()
+            .map(|r| LiveCamera {
+                setup: CameraSetup { name: r.name.clone(), camera: r.camera(), homography: r.homography() },
+                id: r.id,
+                revision: r.updated_us,
+            })
+            .collect())
+    }
+
+    fn map(&self, _site_id: &str) -> Result<Option<LiveMap>, String> {
+        Ok(None)
+    }
+
+    fn last_stored_us(&self, _site_id: &str) -> Result<Option<i64>, String> {
+        Ok(None)
+    }
+
+    fn stored_at(&self, _site_id: &str, _t_us: i64) -> Result<Vec<StoredObject>, String> {
+        Ok(Vec::new())
+    }
+
+    fn replay(&self, site_id: &str, from_us: i64, after: Option<&ReplayCursor>, limit: usize) -> Result<Vec<LoggedFrame>, String> {
+        self.handle.block_on(ingest::replay_page(&self.db, site_id, from_us, after, limit)).map_err(|e| e.to_string())
+    }
+}

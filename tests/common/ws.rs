@@ -1,0 +1,65 @@
+//! A served router on a loopback port and a real websocket client, for the websocket endpoints.
+
+use std::time::Duration;
+
+use futures_util::StreamExt;
+use serde_json::Value;
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::{self, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+use super::TestApp;
+
+/// A websocket client connection.
+pub type Client = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+/// Longest a test waits for one message (far above what the server takes; only a hang reaches it).
+pub const PATIENCE: Duration = Duration::from_secs(10);
+
+/// Serves the app on 127.0.0.1:0; returns the address.
+pub async fn serve(app: &TestApp) -> std::net::SocketAddr {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let router = sitetwin::api::app(app.state.clone());
+    tokio::spawn(async move { axum::serve(listener, router).await.unwrap() });
+    addr
+}
+
+/// Connects to `path` (with its query) on `addr`.
+pub async fn connect(addr: std::net::SocketAddr, path: &str) -> Client {
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await.unwrap_or_else(|e| panic!("connect {path}: {e}"));
+    ws
+}
+
+/// The HTTP status a refused handshake got.
+pub async fn refused(addr: std::net::SocketAddr, path: &str) -> u16 {
+    match tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await {
+        Err(tungstenite::Error::Http(response)) => response.status().as_u16(),
+        Ok(_) => panic!("{path} was accepted"),
+        Err(e) => panic!("{path}: {e}"),
+    }
+}
+
+/// The next text message as JSON (pings are answered by the client library on read).
+pub async fn next_json(ws: &mut Client) -> Value {
+    loop {
+        let msg = tokio::time::timeout(PATIENCE, ws.next()).await.expect("a message in time").expect("stream open").expect("no error");
+        match msg {
+            Message::Text(t) => return serde_json::from_str(&t).unwrap(),
+            Message::Ping(_) | Message::Pong(_) => continue,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+/// The close frame's code, once the server closes.
+pub async fn close_code(ws: &mut Client) -> u16 {
+    loop {
+        match tokio::time::timeout(PATIENCE, ws.next()).await.expect("a close in time") {
+            Some(Ok(Message::Close(Some(frame)))) => return u16::from(frame.code),
+            Some(Ok(Message::Close(None))) => panic!("a close without a code"),
+            Some(Ok(_)) => continue,
+            other => panic!("expected a close frame, got {other:?}"),
+        }
+    }
+}
