@@ -9,6 +9,7 @@ use crate::config::ServerConfig;
 use crate::files::DataDir;
 use crate::jobs::Jobs;
 use crate::metrics::Metrics;
+use crate::objects::{ObjectStore, StoreConfig};
 use crate::storage::{Db, tokens};
 
 /// Opens storage and builds the application state (also used by tests, which serve it themselves).
@@ -29,7 +30,8 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");
     }
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes: Arc::new(crate::twin::Changes::default()) })
+    let objects = ObjectStore::start(db.clone(), StoreConfig::default().with_retention(config.position_retention));
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes: Arc::new(crate::twin::Changes::default()), objects })
 }
 
 /// Runs the server until a shutdown signal.

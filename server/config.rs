@@ -3,6 +3,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 /// Everything the server needs to start.
 #[derive(Debug, Clone)]
@@ -22,6 +23,8 @@ pub struct ServerConfig {
     /// The `sitetwin` executable that runs decoder-heavy jobs in a child process (`sitetwin convert`),
     /// so a decoder crash on a hostile file cannot take the server down. `None` runs them in-process.
     pub worker_exe: Option<PathBuf>,
+    /// How long fused positions are kept before each site's newest step (`None`: forever).
+    pub position_retention: Option<Duration>,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -38,6 +41,7 @@ impl ServerConfig {
             no_auth: false,
             background_workers: 1,
             worker_exe: None,
+            position_retention: Some(crate::objects::DEFAULT_RETENTION),
         }
     }
 
@@ -86,6 +90,27 @@ pub fn parse_byte_size(text: &str) -> Result<u64, String> {
     n.checked_mul(1u64 << shift).ok_or_else(|| format!("`{text}` is too large"))
 }
 
+/// Parses a retention such as `7d`, `12h`, `90m`, `3600s` or `3600`; `off`/`forever` is `None`.
+pub fn parse_retention(text: &str) -> Result<Option<Duration>, String> {
+    let t = text.trim().to_ascii_lowercase();
+    if t == "off" || t == "forever" || t == "none" {
+        return Ok(None);
+    }
+    let split = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
+    let (digits, unit) = t.split_at(split);
+    let n: u64 = digits.parse().map_err(|_| format!("`{text}` is not a duration (e.g. 7d, 12h, 90m, 3600s, or off)"))?;
+    let unit_s = match unit.trim() {
+        "" | "s" => 1,
+        "m" | "min" => 60,
+        "h" => 3600,
+        "d" => 86_400,
+        "w" => 7 * 86_400,
+        other => return Err(format!("unknown duration unit `{other}` in `{text}` (use s, m, h, d or w)")),
+    };
+    let secs = n.checked_mul(unit_s).filter(|s| *s > 0 && *s < 100 * 365 * 86_400).ok_or_else(|| format!("`{text}` must be between 1 s and 100 years, or off"))?;
+    Ok(Some(Duration::from_secs(secs)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,6 +124,17 @@ mod tests {
         assert!(parse_byte_size("lots").is_err());
         assert!(parse_byte_size("5 parsecs").is_err());
         assert!(parse_byte_size("99999999999T").is_err());
+    }
+
+    #[test]
+    fn retentions_parse_with_units() {
+        assert_eq!(parse_retention("7d"), Ok(Some(Duration::from_secs(7 * 86_400))));
+        assert_eq!(parse_retention("90m"), Ok(Some(Duration::from_secs(5400))));
+        assert_eq!(parse_retention("3600"), Ok(Some(Duration::from_secs(3600))));
+        assert_eq!(parse_retention("off"), Ok(None));
+        assert!(parse_retention("0d").is_err());
+        assert!(parse_retention("7 fortnights").is_err());
+        assert!(parse_retention("99999999999999w").is_err());
     }
 
     #[test]

@@ -13,6 +13,7 @@ pub mod files;
 pub mod ids;
 pub mod jobs;
 pub mod metrics;
+pub mod objects;
 pub mod storage;
 pub mod synth;
 pub mod timestamps;

@@ -8,8 +8,10 @@ pub mod error;
 pub mod extract;
 mod health;
 mod middleware;
+pub mod objects;
 pub mod sites;
 mod tokens;
+mod trajectory;
 mod upload;
 mod web;
 
@@ -42,6 +44,8 @@ pub struct AppState {
     pub jobs: Jobs,
     /// Notices that a site's cameras or map changed.
     pub changes: Arc<crate::twin::Changes>,
+    /// The fused object database's writer.
+    pub objects: crate::objects::ObjectStore,
 }
 
 #[derive(OpenApi)]
@@ -72,6 +76,8 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(sites::router())
         .merge(clouds::router())
         .merge(tokens::router())
+        .merge(objects::router())
+        .merge(trajectory::router())
         .split_for_parts()
 }
 

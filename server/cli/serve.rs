@@ -4,7 +4,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use super::CliError;
-use crate::config::{DEFAULT_MAX_UPLOAD_BYTES, ServerConfig, parse_byte_size};
+use std::time::Duration;
+
+use crate::config::{DEFAULT_MAX_UPLOAD_BYTES, ServerConfig, parse_byte_size, parse_retention};
 
 /// Where the server keeps its data (shared by `serve`, `token` and `demo`).
 #[derive(Debug, Clone, clap::Args)]
@@ -34,6 +36,17 @@ pub struct ServeArgs {
     /// Serve without authentication (only allowed on a loopback bind).
     #[arg(long, env = "SITETWIN_NO_AUTH")]
     pub no_auth: bool,
+    /// How long fused positions are kept before each site's newest step (`7d`, `12h`, … or `off`).
+    #[arg(long, env = "SITETWIN_POSITION_RETENTION", value_parser = retention_arg, default_value = "7d")]
+    pub position_retention: RetentionArg,
+}
+
+/// A parsed `--position-retention` (`None`: keep forever).
+#[derive(Debug, Clone, Copy)]
+pub struct RetentionArg(pub Option<Duration>);
+
+fn retention_arg(text: &str) -> Result<RetentionArg, String> {
+    parse_retention(text).map(RetentionArg)
 }
 
 impl ServeArgs {
@@ -44,6 +57,7 @@ impl ServeArgs {
         c.database_url = self.storage.database_url.clone();
         c.max_upload_bytes = self.max_upload_bytes;
         c.no_auth = self.no_auth;
+        c.position_retention = self.position_retention.0;
         c.worker_exe = std::env::current_exe().ok();
         c
     }

@@ -6,6 +6,7 @@
 
 pub mod clouds;
 mod migrate;
+pub mod objects;
 pub mod sites;
 pub mod tokens;
 

@@ -158,6 +158,10 @@ pub async fn delete(db: &Db, id: &str) -> Result<Option<Vec<String>>, StorageErr
     // Explicit rather than relying on ON DELETE CASCADE alone, so the behaviour does not hinge on
     // SQLite's per-connection foreign_keys pragma.
     sqlx::query("DELETE FROM clouds WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM positions WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM object_bindings WHERE object_id IN (SELECT id FROM objects WHERE site_id = $1)").bind(id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM objects WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM object_progress WHERE site_id = $1").bind(id).execute(&mut *tx).await?;
     let gone = sqlx::query("DELETE FROM sites WHERE id = $1").bind(id).execute(&mut *tx).await?;
     if gone.rows_affected() == 0 {
         return Ok(None);
