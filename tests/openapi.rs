@@ -23,6 +23,9 @@ const EXPECTED: &[(&str, &str)] = &[
     ("get", "/api/v1/tokens"),
     ("post", "/api/v1/tokens"),
     ("delete", "/api/v1/tokens/{tid}"),
+    ("get", "/api/v1/sites/{id}/objects"),
+    ("get", "/api/v1/objects/{oid}"),
+    ("get", "/api/v1/objects/{oid}/trajectory"),
 ];
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -46,7 +49,7 @@ async fn document_matches_router() {
 
     // Each documented operation reaches a handler: never the router's 404 or 405 fallback.
     for (method, path) in &documented {
-        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x");
+        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{oid}", "obj_x");
         let req = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(axum::body::Body::empty()).unwrap();
         let (s, _, body) = app.send(req).await;
         let text = String::from_utf8_lossy(&body);

@@ -46,7 +46,6 @@ pub struct TrajectoryParams {
     to: Option<String>,
     /// Only the newest N positions (1…10000) at or before `to`; not with `from`, `cursor` or `max_points`.
     #[serde(rename = "lastN")]
-    #[param(rename = "lastN")]
     last_n: Option<i64>,
     /// `json` (default), `geojson` or `mfjson`.
     format: Option<String>,
