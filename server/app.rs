@@ -11,6 +11,7 @@ use crate::ingest::store_source::StoreSource;
 use crate::ingest::{Ingest, LogWriter};
 use crate::jobs::Jobs;
 use crate::metrics::Metrics;
+use crate::objects::{ObjectStore, StoreConfig};
 use crate::storage::{Db, tokens};
 
 /// Opens storage and builds the application state (also used by tests, which serve it themselves).
@@ -33,17 +34,27 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     }
     let changes = Arc::new(crate::twin::Changes::default());
     let live = Arc::new(crate::live::LiveHub::default());
-    let ingest = start_ingest(&db, &config, changes.clone(), live.clone()).await?;
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, ingest })
+    let objects = ObjectStore::start(db.clone(), StoreConfig::default().with_retention(config.position_retention));
+    let ingest = start_ingest(&db, &config, changes.clone(), live.clone(), objects.clone()).await?;
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest })
 }
 
-/// The ingest service, its consumer of fused steps, and the pipelines of sites with logged frames
-/// (which replay what was not fused before the last stop).
-async fn start_ingest(db: &Db, config: &ServerConfig, changes: Arc<crate::twin::Changes>, live: Arc<crate::live::LiveHub>) -> Result<Arc<Ingest>, String> {
+/// The ingest service, its consumer of fused steps (live clients first, then the object store), and
+/// the pipelines of sites with logged frames (which replay what was not stored before the last stop).
+async fn start_ingest(
+    db: &Db,
+    config: &ServerConfig,
+    changes: Arc<crate::twin::Changes>,
+    live: Arc<crate::live::LiveHub>,
+    objects: ObjectStore,
+) -> Result<Arc<Ingest>, String> {
     let (steps_tx, mut steps_rx) = tokio::sync::mpsc::channel::<Arc<crate::twin::FusedStep>>(1024);
     tokio::spawn(async move {
         while let Some(step) = steps_rx.recv().await {
-            live.publish(step);
+            live.publish(step.clone());
+            if let Err(e) = objects.write(step).await {
+                tracing::error!(error = %e, "fused step not stored; it is fused again from the ingest log at the next start");
+            }
         }
     });
     let source = StoreSource::new(db.clone(), tokio::runtime::Handle::current());

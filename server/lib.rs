@@ -15,6 +15,7 @@ pub mod ingest;
 pub mod jobs;
 pub mod live;
 pub mod metrics;
+pub mod objects;
 pub mod storage;
 pub mod synth;
 pub mod timestamps;

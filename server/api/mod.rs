@@ -11,8 +11,10 @@ mod health;
 mod ingest;
 mod live;
 mod middleware;
+pub mod objects;
 pub mod sites;
 mod tokens;
+mod trajectory;
 mod upload;
 mod web;
 
@@ -49,6 +51,8 @@ pub struct AppState {
     pub live: Arc<crate::live::LiveHub>,
     /// Camera ingest and the per-site live pipelines.
     pub ingest: Arc<crate::ingest::Ingest>,
+    /// The fused object database's writer.
+    pub objects: crate::objects::ObjectStore,
 }
 
 #[derive(OpenApi)]
@@ -82,6 +86,8 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(live::router())
         .merge(tokens::router())
         .merge(ingest::router())
+        .merge(objects::router())
+        .merge(trajectory::router())
         .split_for_parts()
 }
 

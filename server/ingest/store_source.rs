@@ -9,7 +9,7 @@ use tokio::runtime::Handle;
 
 use super::source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
 use crate::storage::ingest::{self, LoggedFrame, ReplayCursor};
-use crate::storage::{Db, cameras, sites};
+use crate::storage::{Db, cameras, objects, sites};
 
 /// See the module docs.
 pub struct StoreSource {
@@ -52,12 +52,13 @@ impl SiteSource for StoreSource {
         Ok(None)
     }
 
-    fn last_stored_us(&self, _site_id: &str) -> Result<Option<i64>, String> {
-        Ok(None)
+    fn last_stored_us(&self, site_id: &str) -> Result<Option<i64>, String> {
+        self.handle.block_on(objects::last_t(&self.db, site_id)).map_err(|e| e.to_string())
     }
 
-    fn stored_at(&self, _site_id: &str, _t_us: i64) -> Result<Vec<StoredObject>, String> {
-        Ok(Vec::new())
+    fn stored_at(&self, site_id: &str, t_us: i64) -> Result<Vec<StoredObject>, String> {
+        let rows = self.handle.block_on(objects::step_objects(&self.db, site_id, t_us)).map_err(|e| e.to_string())?;
+        Ok(rows.into_iter().map(|(id, class, position)| StoredObject { id, class, position }).collect())
     }
 
     fn replay(&self, site_id: &str, from_us: i64, after: Option<&ReplayCursor>, limit: usize) -> Result<Vec<LoggedFrame>, String> {

@@ -11,6 +11,7 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
     (1, "foundation", include_str!("../../migrations/0001_foundation.sql")),
     (3, "cameras", include_str!("../../migrations/0003_cameras.sql")),
     (5, "ingest", include_str!("../../migrations/0005_ingest.sql")),
+    (4, "objects", include_str!("../../migrations/0004_objects.sql")),
 ];
 
 pub(super) async fn run(db: &Db) -> Result<(), StorageError> {

@@ -8,6 +8,7 @@ pub mod cameras;
 pub mod clouds;
 pub mod ingest;
 mod migrate;
+pub mod objects;
 pub mod sites;
 pub mod tokens;
 
