@@ -172,7 +172,7 @@ async fn refusals(app: &TestApp) {
         .into_iter()
         .enumerate()
         .map(|(i, mut k)| {
-            if i < 5 || i >= 12 {
+            if !(5..12).contains(&i) {
                 let p: [f64; 3] = serde_json::from_value(k["site"].clone()).unwrap();
                 k["site"] = json!([2.0 * c.x - p[0], 2.0 * c.y - p[1], 2.0 * c.z - p[2]]);
             }

@@ -17,6 +17,9 @@ use super::extract::{ApiPath, ApiQuery};
 use super::sites::require_site;
 use crate::live::{Filter, session};
 
+/// Largest message a live client may send, bytes.
+const CLIENT_MESSAGE_LIMIT: usize = 64 << 10;
+
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new().routes(routes!(live))
 }
@@ -52,5 +55,7 @@ async fn live(
     require_site(&state, &site_id).await?;
     let upgrade = upgrade.map_err(|e| ApiError::bad_request(format!("this endpoint is a websocket: connect with a websocket client ({})", e.body_text())))?;
     let hub = state.live.clone();
+    // Clients only ever send pongs and closes: refuse anything large rather than buffer it.
+    let upgrade = upgrade.max_message_size(CLIENT_MESSAGE_LIMIT).max_frame_size(CLIENT_MESSAGE_LIMIT);
     Ok(upgrade.on_upgrade(move |socket| session::run(socket, hub, site_id, filter)))
 }
