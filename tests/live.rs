@@ -259,3 +259,64 @@ async fn viewer_token_in_the_header_or_the_access_token_parameter() {
     assert_eq!(s, 401);
     app.finish().await;
 }
+
+/// Figures, not a check: `cargo test -p sitetwin --test live -- --ignored --nocapture` prints the
+/// publish → receive latency of 200 clients at 25 steps/s of 64 objects (all on this machine).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore]
+async fn fan_out_figures() {
+    let app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let addr = serve(&app).await;
+    let site = new_site(&app, "yard").await;
+    let (clients, steps) = (200usize, 100u64);
+    let mut tasks = vec![];
+    for _ in 0..clients {
+        let mut ws = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+        next_json(&mut ws).await;
+        tasks.push(tokio::spawn(async move {
+            let (mut latencies, mut skipped) = (vec![], 0u64);
+            loop {
+                // Only the header fields (they come before `objects`): the clients share the
+                // server's two cores, and parsing whole steps would measure them, not the server.
+                let Some(Ok(Message::Text(text))) = ws.next().await else { panic!("stream ended") };
+                let received = sitetwin::timestamps::now_micros() as f64 / 1e6;
+                let head = &text[..text.find(r#","objects""#).unwrap()];
+                let m: Value = serde_json::from_str(&format!("{head}}}")).unwrap();
+                latencies.push(received - m["t"].as_f64().unwrap());
+                skipped += m["skipped"].as_u64().unwrap_or(0);
+                if m["seq"].as_u64() == Some(steps) {
+                    return (latencies, skipped);
+                }
+            }
+        }));
+    }
+    let objects: Vec<FusedPosition> = (0..64).map(|i| object(i, "person", i as f64, 1.0)).collect();
+    let mut publish_us = vec![];
+    let mut tick = tokio::time::interval(Duration::from_millis(40));
+    for _ in 0..steps {
+        tick.tick().await;
+        let s = step(&site, sitetwin::timestamps::now_micros() as f64 / 1e6, objects.clone());
+        let started = std::time::Instant::now();
+        app.state.live.publish(s);
+        publish_us.push(started.elapsed().as_secs_f64() * 1e6);
+    }
+    let (mut all, mut skipped) = (vec![], 0);
+    for t in tasks {
+        let (l, s) = t.await.unwrap();
+        all.extend(l);
+        skipped += s;
+    }
+    let pct = |v: &mut Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * p) as usize]
+    };
+    println!(
+        "{clients} clients, {steps} steps of 64 objects at 25/s: latency p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; skipped {skipped}; publish p50 {:.1} µs, p99 {:.1} µs",
+        pct(&mut all, 0.5) * 1e3,
+        pct(&mut all, 0.99) * 1e3,
+        pct(&mut all, 1.0) * 1e3,
+        pct(&mut publish_us, 0.5),
+        pct(&mut publish_us, 0.99)
+    );
+    app.finish().await;
+}

@@ -44,11 +44,9 @@ impl Deref for LiveStep {
 /// What a subscriber watches: the newest step of the site, `None` before the first.
 pub type LiveReceiver = watch::Receiver<Option<Arc<LiveStep>>>;
 
-#[derive(Debug)]
-struct SiteChannel {
-    seq: u64,
-    tx: watch::Sender<Option<Arc<LiveStep>>>,
-}
+/// A site's channel; the hub's map holds it behind an `Arc` so publishing (and waking the
+/// site's clients) happens outside the hub's lock.
+type SiteChannel = Arc<watch::Sender<Option<Arc<LiveStep>>>>;
 
 /// See the module docs (one per server, shared through `AppState`).
 #[derive(Debug)]
@@ -70,19 +68,23 @@ impl LiveHub {
         self.sites.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Makes `step` the newest of its site. Synchronous and O(1): it never waits for a consumer.
+    /// Makes `step` the newest of its site. Synchronous and never waits for a consumer: a hash
+    /// lookup under the hub's lock, then a pointer swap and a wake-up of the site's idle clients.
     pub fn publish(&self, step: Arc<FusedStep>) {
-        let mut sites = self.sites();
-        let channel = match sites.get_mut(&step.site_id) {
-            Some(c) => c,
-            None => sites.entry(step.site_id.clone()).or_insert_with(new_channel),
+        let channel = {
+            let mut sites = self.sites();
+            match sites.get(&step.site_id) {
+                Some(c) => c.clone(),
+                None => sites.entry(step.site_id.clone()).or_insert_with(new_channel).clone(),
+            }
         };
-        channel.seq += 1;
-        let live = Arc::new(LiveStep { seq: channel.seq, step, json: OnceLock::new() });
-        // Replacing (not `send`) keeps the value for later subscribers even when nobody listens now;
-        // the old value is dropped after the lock is released.
-        let old = channel.tx.send_replace(Some(live));
-        drop(sites);
+        // The sequence number is taken from the value it replaces, under the channel's own lock,
+        // so concurrent publishers of one site cannot interleave numbers and values.
+        let mut old = None;
+        channel.send_modify(|newest| {
+            let seq = newest.as_ref().map_or(0, |s| s.seq) + 1;
+            old = newest.replace(Arc::new(LiveStep { seq, step, json: OnceLock::new() }));
+        });
         drop(old);
     }
 
@@ -91,8 +93,8 @@ impl LiveHub {
     pub fn subscribe(&self, site_id: &str) -> LiveReceiver {
         let mut sites = self.sites();
         match sites.get(site_id) {
-            Some(c) => c.tx.subscribe(),
-            None => sites.entry(site_id.to_string()).or_insert_with(new_channel).tx.subscribe(),
+            Some(c) => c.subscribe(),
+            None => sites.entry(site_id.to_string()).or_insert_with(new_channel).subscribe(),
         }
     }
 
@@ -137,7 +139,7 @@ impl LiveHub {
 }
 
 fn new_channel() -> SiteChannel {
-    SiteChannel { seq: 0, tx: watch::channel(None).0 }
+    Arc::new(watch::channel(None).0)
 }
 
 /// Held by a connected client; see [`LiveHub::client`].
