@@ -11,6 +11,7 @@ use std::time::Duration;
 use common::{Backend, TestApp, json_request, request};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
+use sitetwin::live::{LiveHub, SessionTiming};
 use sitetwin::storage::tokens::{self, Role};
 use sitetwin::twin::{FusedPosition, FusedStep, SourceRef};
 use tokio::net::TcpStream;
@@ -223,6 +224,33 @@ async fn clients_are_closed_cleanly_on_site_deletion_and_shutdown() {
     app.state.live.shutdown();
     assert_eq!(close_code(&mut b).await, 1001);
     assert!(app.state.live.drained(PATIENCE).await, "every session ended");
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pings_keep_a_reading_client_and_drop_a_silent_one() {
+    let mut app = TestApp::start(Backend::Sqlite).await.unwrap();
+    let ping_interval = Duration::from_millis(200);
+    app.state.live = Arc::new(LiveHub::with_timing(SessionTiming { ping_interval, ..SessionTiming::default() }));
+    let addr = serve(&app).await;
+    let site = new_site(&app, "yard").await;
+    let mut reading = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+    let mut silent = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
+    next_json(&mut reading).await;
+    next_json(&mut silent).await;
+    // The reading client answers each ping (the client library pongs as it reads).
+    let (mut pings, until) = (0, tokio::time::Instant::now() + 6 * ping_interval);
+    while let Ok(msg) = tokio::time::timeout_at(until, reading.next()).await {
+        match msg {
+            Some(Ok(Message::Ping(_))) => pings += 1,
+            other => panic!("expected only pings, got {other:?}"),
+        }
+    }
+    assert!(pings >= 3, "{pings} pings in {:?}", 6 * ping_interval);
+    // The silent one answered none for more than two intervals: closed as going away.
+    assert_eq!(close_code(&mut silent).await, 1001);
+    app.state.live.publish(step(&site, 1.0, vec![]));
+    assert_eq!(next_json(&mut reading).await["seq"].as_u64(), Some(1), "the answering client is still served");
     app.finish().await;
 }
 

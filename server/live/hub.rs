@@ -48,9 +48,26 @@ pub type LiveReceiver = watch::Receiver<Option<Arc<LiveStep>>>;
 /// site's clients) happens outside the hub's lock.
 type SiteChannel = Arc<watch::Sender<Option<Arc<LiveStep>>>>;
 
+/// How client sessions keep alive and give up; [`Default`] suits browsers on a site network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SessionTiming {
+    /// How often the server pings a client; one that answers nothing for two intervals is
+    /// dropped. Default 15 s.
+    pub ping_interval: Duration,
+    /// How long one send may wait on a client that does not read before it is dropped. Default 10 s.
+    pub send_timeout: Duration,
+}
+
+impl Default for SessionTiming {
+    fn default() -> Self {
+        SessionTiming { ping_interval: Duration::from_secs(15), send_timeout: Duration::from_secs(10) }
+    }
+}
+
 /// See the module docs (one per server, shared through `AppState`).
 #[derive(Debug)]
 pub struct LiveHub {
+    timing: SessionTiming,
     sites: Mutex<HashMap<String, SiteChannel>>,
     shutdown: watch::Sender<bool>,
     clients: Arc<AtomicUsize>,
@@ -58,11 +75,21 @@ pub struct LiveHub {
 
 impl Default for LiveHub {
     fn default() -> Self {
-        LiveHub { sites: Mutex::new(HashMap::new()), shutdown: watch::channel(false).0, clients: Arc::new(AtomicUsize::new(0)) }
+        Self::with_timing(SessionTiming::default())
     }
 }
 
 impl LiveHub {
+    /// A hub whose sessions use `timing`.
+    pub fn with_timing(timing: SessionTiming) -> Self {
+        LiveHub { timing, sites: Mutex::new(HashMap::new()), shutdown: watch::channel(false).0, clients: Arc::new(AtomicUsize::new(0)) }
+    }
+
+    /// The sessions' timing.
+    pub fn timing(&self) -> SessionTiming {
+        self.timing
+    }
+
     fn sites(&self) -> std::sync::MutexGuard<'_, HashMap<String, SiteChannel>> {
         // A poisoned lock only means another thread panicked while holding it; the map is intact.
         self.sites.lock().unwrap_or_else(|e| e.into_inner())

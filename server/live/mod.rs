@@ -11,4 +11,4 @@ pub mod hub;
 pub mod session;
 
 pub use filter::Filter;
-pub use hub::{LiveHub, LiveReceiver, LiveStep};
+pub use hub::{LiveHub, LiveReceiver, LiveStep, SessionTiming};

@@ -5,8 +5,9 @@
 //!
 //! The client task only ever holds the newest step: while a send waits on a slow client, newer
 //! steps replace each other in the hub, and the next message is the newest. A client that takes
-//! no data for [`SEND_TIMEOUT`] or answers no ping for two [`PING_INTERVAL`]s is dropped. The
-//! connection closes with 1000 when the site is deleted and 1001 when the server shuts down.
+//! no data for the send timeout or answers no ping for two ping intervals is dropped
+//! ([`SessionTiming`](super::hub::SessionTiming)). The connection closes with 1000 when the site
+//! is deleted and 1001 when the server shuts down (or the client stopped answering).
 
 use std::fmt::Write;
 use std::sync::Arc;
@@ -17,11 +18,6 @@ use tokio::time::{Instant, MissedTickBehavior};
 
 use super::{Filter, LiveHub, LiveStep};
 use crate::twin::FusedStep;
-
-/// How often the server pings an idle client.
-pub const PING_INTERVAL: Duration = Duration::from_secs(15);
-/// How long one send may wait on a client that does not read.
-pub const SEND_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Why a session ended (for the log).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,6 +31,8 @@ enum End {
 /// Serves one client of `site_id` until it leaves, the site is deleted or the server stops.
 pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filter: Filter) {
     let _guard = hub.client();
+    let timing = hub.timing();
+    let (ping_every, limit) = (timing.ping_interval, timing.send_timeout);
     let mut shutdown = hub.shutdown_signal();
     let mut rx = hub.subscribe(&site_id);
     let first = rx.borrow_and_update().clone();
@@ -49,11 +47,11 @@ pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filt
                 envelope("snapshot", 0, 0, &serde_json::to_string(&empty).unwrap_or_default())
             }
         };
-        if !send(&mut socket, Message::Text(snapshot.into())).await {
+        if !send(&mut socket, limit, Message::Text(snapshot.into())).await {
             break 'session End::ClientGone;
         }
         let mut last_seq = first.map_or(0, |s| s.seq);
-        let mut ping = tokio::time::interval_at(Instant::now() + PING_INTERVAL, PING_INTERVAL);
+        let mut ping = tokio::time::interval_at(Instant::now() + ping_every, ping_every);
         ping.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut last_heard = Instant::now();
         loop {
@@ -66,7 +64,7 @@ pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filt
                     // A site closed and reopened restarts its sequence.
                     let skipped = if step.seq > last_seq { step.seq - last_seq - 1 } else { 0 };
                     last_seq = step.seq;
-                    if !send(&mut socket, Message::Text(message("step", step.seq, skipped, &step, &filter).into())).await {
+                    if !send(&mut socket, limit, Message::Text(message("step", step.seq, skipped, &step, &filter).into())).await {
                         break 'session End::ClientGone;
                     }
                 }
@@ -76,10 +74,10 @@ pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filt
                     Some(Ok(_)) => last_heard = Instant::now(),
                 },
                 _ = ping.tick() => {
-                    if last_heard.elapsed() > 2 * PING_INTERVAL {
+                    if last_heard.elapsed() > 2 * ping_every {
                         break 'session End::Unresponsive;
                     }
-                    if !send(&mut socket, Message::Ping(bytes::Bytes::from_static(b"sitetwin"))).await {
+                    if !send(&mut socket, limit, Message::Ping(bytes::Bytes::from_static(b"sitetwin"))).await {
                         break 'session End::ClientGone;
                     }
                 }
@@ -94,14 +92,14 @@ pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filt
         End::ClientGone => None,
     };
     if let Some((code, reason)) = close {
-        let _ = send(&mut socket, Message::Close(Some(CloseFrame { code, reason: reason.into() }))).await;
+        let _ = send(&mut socket, limit, Message::Close(Some(CloseFrame { code, reason: reason.into() }))).await;
     }
     tracing::debug!(site = %site_id, end = ?end, "live client left");
 }
 
-/// Sends with [`SEND_TIMEOUT`]; false when the client is gone or stuck.
-async fn send(socket: &mut WebSocket, msg: Message) -> bool {
-    matches!(tokio::time::timeout(SEND_TIMEOUT, socket.send(msg)).await, Ok(Ok(())))
+/// Sends, waiting at most `limit`; false when the client is gone or stuck.
+async fn send(socket: &mut WebSocket, limit: Duration, msg: Message) -> bool {
+    matches!(tokio::time::timeout(limit, socket.send(msg)).await, Ok(Ok(())))
 }
 
 /// The message for `step` as this client sees it: the shared serialisation when unfiltered.
