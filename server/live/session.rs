@@ -1,4 +1,5 @@
-//! One live websocket client: `{"type":"snapshot",…}` with the newest step (or an empty one), then
+//! One live websocket client: `{"type":"snapshot",…}` with the newest step (or, before the site's
+//! first step, an empty one at the server's current time, `seq` 0), then
 //! `{"type":"step",…}` for each newer step the client is ready for, with `skipped` when it missed
 //! some. Each message is the step's JSON (`site_id`, `t`, `map_version`, `objects` as
 //! `FusedPosition`) with `type` and `seq` (the site's step sequence number) in front.
