@@ -133,6 +133,7 @@ async fn create_by_correspondences(app: &TestApp) {
     assert!(residuals.iter().all(|r| *r < 2.0), "{residuals:?}");
     let recovered: Extrinsics = serde_json::from_value(body["extrinsics"].clone()).unwrap();
     let (deg, metres) = pose_difference(&recovered, &truth().extrinsics);
+    println!("calibrated from {} points with {NOISE_PX} px noise: pose off by {deg:.4}° and {metres:.4} m, RMSE {rmse:.3} px", points.len());
     assert!(deg < 0.5 && metres < 0.1, "pose off by {deg}° and {metres} m");
     let row = cameras::get(&app.state.db, body["id"].as_str().unwrap()).await.unwrap().unwrap();
     assert_eq!(row.camera().extrinsics, recovered);
