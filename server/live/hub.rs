@@ -44,15 +44,30 @@ impl Deref for LiveStep {
 /// What a subscriber watches: the newest step of the site, `None` before the first.
 pub type LiveReceiver = watch::Receiver<Option<Arc<LiveStep>>>;
 
-#[derive(Debug)]
-struct SiteChannel {
-    seq: u64,
-    tx: watch::Sender<Option<Arc<LiveStep>>>,
+/// A site's channel; the hub's map holds it behind an `Arc` so publishing (and waking the
+/// site's clients) happens outside the hub's lock.
+type SiteChannel = Arc<watch::Sender<Option<Arc<LiveStep>>>>;
+
+/// How client sessions keep alive and give up; [`Default`] suits browsers on a site network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SessionTiming {
+    /// How often the server pings a client; one that answers nothing for two intervals is
+    /// dropped. Default 15 s.
+    pub ping_interval: Duration,
+    /// How long one send may wait on a client that does not read before it is dropped. Default 10 s.
+    pub send_timeout: Duration,
+}
+
+impl Default for SessionTiming {
+    fn default() -> Self {
+        SessionTiming { ping_interval: Duration::from_secs(15), send_timeout: Duration::from_secs(10) }
+    }
 }
 
 /// See the module docs (one per server, shared through `AppState`).
 #[derive(Debug)]
 pub struct LiveHub {
+    timing: SessionTiming,
     sites: Mutex<HashMap<String, SiteChannel>>,
     shutdown: watch::Sender<bool>,
     clients: Arc<AtomicUsize>,
@@ -60,29 +75,43 @@ pub struct LiveHub {
 
 impl Default for LiveHub {
     fn default() -> Self {
-        LiveHub { sites: Mutex::new(HashMap::new()), shutdown: watch::channel(false).0, clients: Arc::new(AtomicUsize::new(0)) }
+        Self::with_timing(SessionTiming::default())
     }
 }
 
 impl LiveHub {
+    /// A hub whose sessions use `timing`.
+    pub fn with_timing(timing: SessionTiming) -> Self {
+        LiveHub { timing, sites: Mutex::new(HashMap::new()), shutdown: watch::channel(false).0, clients: Arc::new(AtomicUsize::new(0)) }
+    }
+
+    /// The sessions' timing.
+    pub fn timing(&self) -> SessionTiming {
+        self.timing
+    }
+
     fn sites(&self) -> std::sync::MutexGuard<'_, HashMap<String, SiteChannel>> {
         // A poisoned lock only means another thread panicked while holding it; the map is intact.
         self.sites.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Makes `step` the newest of its site. Synchronous and O(1): it never waits for a consumer.
+    /// Makes `step` the newest of its site. Synchronous and never waits for a consumer: a hash
+    /// lookup under the hub's lock, then a pointer swap and a wake-up of the site's idle clients.
     pub fn publish(&self, step: Arc<FusedStep>) {
-        let mut sites = self.sites();
-        let channel = match sites.get_mut(&step.site_id) {
-            Some(c) => c,
-            None => sites.entry(step.site_id.clone()).or_insert_with(new_channel),
+        let channel = {
+            let mut sites = self.sites();
+            match sites.get(&step.site_id) {
+                Some(c) => c.clone(),
+                None => sites.entry(step.site_id.clone()).or_insert_with(new_channel).clone(),
+            }
         };
-        channel.seq += 1;
-        let live = Arc::new(LiveStep { seq: channel.seq, step, json: OnceLock::new() });
-        // Replacing (not `send`) keeps the value for later subscribers even when nobody listens now;
-        // the old value is dropped after the lock is released.
-        let old = channel.tx.send_replace(Some(live));
-        drop(sites);
+        // The sequence number is taken from the value it replaces, under the channel's own lock,
+        // so concurrent publishers of one site cannot interleave numbers and values.
+        let mut old = None;
+        channel.send_modify(|newest| {
+            let seq = newest.as_ref().map_or(0, |s| s.seq) + 1;
+            old = newest.replace(Arc::new(LiveStep { seq, step, json: OnceLock::new() }));
+        });
         drop(old);
     }
 
@@ -91,8 +120,8 @@ impl LiveHub {
     pub fn subscribe(&self, site_id: &str) -> LiveReceiver {
         let mut sites = self.sites();
         match sites.get(site_id) {
-            Some(c) => c.tx.subscribe(),
-            None => sites.entry(site_id.to_string()).or_insert_with(new_channel).tx.subscribe(),
+            Some(c) => c.subscribe(),
+            None => sites.entry(site_id.to_string()).or_insert_with(new_channel).subscribe(),
         }
     }
 
@@ -137,7 +166,7 @@ impl LiveHub {
 }
 
 fn new_channel() -> SiteChannel {
-    SiteChannel { seq: 0, tx: watch::channel(None).0 }
+    Arc::new(watch::channel(None).0)
 }
 
 /// Held by a connected client; see [`LiveHub::client`].
