@@ -8,72 +8,19 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
+use common::ws::{PATIENCE, close_code, connect, next_json, refused, serve};
 use common::{Backend, TestApp, json_request, request};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use sitetwin::live::{LiveHub, SessionTiming};
 use sitetwin::storage::tokens::{self, Role};
 use sitetwin::twin::{FusedPosition, FusedStep, SourceRef};
-use tokio::net::TcpStream;
-use tokio_tungstenite::tungstenite::{self, Message, client::IntoClientRequest};
-use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
-
-type Client = WebSocketStream<MaybeTlsStream<TcpStream>>;
-
-/// Longest a test waits for one message (far above what a step takes; only a hang reaches it).
-const PATIENCE: Duration = Duration::from_secs(10);
-
-/// Serves the app on 127.0.0.1:0; returns the address.
-async fn serve(app: &TestApp) -> std::net::SocketAddr {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let router = sitetwin::api::app(app.state.clone());
-    tokio::spawn(async move { axum::serve(listener, router).await.unwrap() });
-    addr
-}
+use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
 
 async fn new_site(app: &TestApp, name: &str) -> String {
     let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": name}))).await;
     assert_eq!(s, 201);
     site["id"].as_str().unwrap().to_string()
-}
-
-async fn connect(addr: std::net::SocketAddr, path: &str) -> Client {
-    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await.unwrap_or_else(|e| panic!("connect {path}: {e}"));
-    ws
-}
-
-/// The HTTP status a refused handshake got.
-async fn refused(addr: std::net::SocketAddr, path: &str) -> u16 {
-    match tokio_tungstenite::connect_async(format!("ws://{addr}{path}")).await {
-        Err(tungstenite::Error::Http(response)) => response.status().as_u16(),
-        Ok(_) => panic!("{path} was accepted"),
-        Err(e) => panic!("{path}: {e}"),
-    }
-}
-
-/// The next text message as JSON (pings are answered by the client library on read).
-async fn next_json(ws: &mut Client) -> Value {
-    loop {
-        let msg = tokio::time::timeout(PATIENCE, ws.next()).await.expect("a message in time").expect("stream open").expect("no error");
-        match msg {
-            Message::Text(t) => return serde_json::from_str(&t).unwrap(),
-            Message::Ping(_) | Message::Pong(_) => continue,
-            other => panic!("unexpected {other:?}"),
-        }
-    }
-}
-
-/// The close frame's code, once the server closes.
-async fn close_code(ws: &mut Client) -> u16 {
-    loop {
-        match tokio::time::timeout(PATIENCE, ws.next()).await.expect("a close in time") {
-            Some(Ok(Message::Close(Some(frame)))) => return u16::from(frame.code),
-            Some(Ok(Message::Close(None))) => panic!("a close without a code"),
-            Some(Ok(_)) => continue,
-            other => panic!("expected a close frame, got {other:?}"),
-        }
-    }
 }
 
 fn object(id: usize, class: &str, x: f64, y: f64) -> FusedPosition {
