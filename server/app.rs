@@ -71,8 +71,12 @@ async fn start_ingest(
 
 /// Runs the server until a shutdown signal.
 pub async fn serve(config: ServerConfig) -> Result<(), String> {
-    let bind = config.bind;
-    let state = build_state(config).await?;
+    serve_state(build_state(config).await?).await
+}
+
+/// Serves an already built state (the demo seeds it first) until a shutdown signal.
+pub async fn serve_state(state: AppState) -> Result<(), String> {
+    let bind = state.config.bind;
     if state.config.no_auth {
         tracing::warn!("authentication is OFF (--no-auth): anyone who can reach {bind} can read and write");
     } else if tokens::count_live(&state.db).await.map_err(|e| e.to_string())? == 0 {
