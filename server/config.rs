@@ -22,6 +22,8 @@ pub struct ServerConfig {
     /// The `sitetwin` executable that runs decoder-heavy jobs in a child process (`sitetwin convert`),
     /// so a decoder crash on a hostile file cannot take the server down. `None` runs them in-process.
     pub worker_exe: Option<PathBuf>,
+    /// How many registration jobs run at once (default 1: each one already uses every core).
+    pub registration_workers: usize,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -38,6 +40,7 @@ impl ServerConfig {
             no_auth: false,
             background_workers: 1,
             worker_exe: None,
+            registration_workers: 1,
         }
     }
 
@@ -55,6 +58,9 @@ impl ServerConfig {
         }
         if self.background_workers == 0 {
             return Err("at least one background worker is needed".into());
+        }
+        if self.registration_workers == 0 {
+            return Err("--registration-workers must be at least 1".into());
         }
         Ok(())
     }

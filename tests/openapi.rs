@@ -20,6 +20,11 @@ const EXPECTED: &[(&str, &str)] = &[
     ("get", "/api/v1/sites/{id}/clouds/{cid}"),
     ("delete", "/api/v1/sites/{id}/clouds/{cid}"),
     ("get", "/api/v1/sites/{id}/clouds/{cid}/data"),
+    ("get", "/api/v1/sites/{id}/registrations"),
+    ("post", "/api/v1/sites/{id}/registrations"),
+    ("get", "/api/v1/registrations/{rid}"),
+    ("delete", "/api/v1/registrations/{rid}"),
+    ("get", "/api/v1/registrations/{rid}/events"),
     ("get", "/api/v1/tokens"),
     ("post", "/api/v1/tokens"),
     ("delete", "/api/v1/tokens/{tid}"),
@@ -46,7 +51,7 @@ async fn document_matches_router() {
 
     // Each documented operation reaches a handler: never the router's 404 or 405 fallback.
     for (method, path) in &documented {
-        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x");
+        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{rid}", "reg_x");
         let req = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(axum::body::Body::empty()).unwrap();
         let (s, _, body) = app.send(req).await;
         let text = String::from_utf8_lossy(&body);

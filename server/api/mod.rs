@@ -8,6 +8,7 @@ pub mod error;
 pub mod extract;
 mod health;
 mod middleware;
+pub mod registrations;
 pub mod sites;
 mod tokens;
 mod upload;
@@ -42,6 +43,8 @@ pub struct AppState {
     pub jobs: Jobs,
     /// Notices that a site's cameras or map changed.
     pub changes: Arc<crate::twin::Changes>,
+    /// The registration job runner.
+    pub registrations: Arc<crate::jobs::registrations::Registrations>,
 }
 
 #[derive(OpenApi)]
@@ -71,6 +74,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(health::router())
         .merge(sites::router())
         .merge(clouds::router())
+        .merge(registrations::router())
         .merge(tokens::router())
         .split_for_parts()
 }

@@ -19,6 +19,7 @@ pub mod eval_mot;
 pub mod fuse;
 pub mod georef;
 pub mod register;
+pub mod registration_worker;
 pub mod synth;
 pub mod wildtrack;
 
@@ -83,6 +84,9 @@ enum Command {
     Eval3d(eval_3d::Args),
     /// Convert the WILDTRACK dataset into cameras.json, detections.jsonl, truth.jsonl and a ground map.
     Wildtrack(wildtrack::Args),
+    /// Run one registration job for the server (internal: the server starts it as a child process).
+    #[command(name = "registration-worker", hide = true)]
+    RegistrationWorker(registration_worker::Args),
 }
 
 #[derive(Debug, Parser)]
@@ -124,6 +128,7 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Fuse(args)) => fuse::run(&args),
         Some(Command::Eval3d(args)) => eval_3d::run(&args),
         Some(Command::Wildtrack(args)) => wildtrack::run(&args),
+        Some(Command::RegistrationWorker(args)) => registration_worker::run(&args),
     }
 }
 

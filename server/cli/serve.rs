@@ -34,6 +34,9 @@ pub struct ServeArgs {
     /// Serve without authentication (only allowed on a loopback bind).
     #[arg(long, env = "SITETWIN_NO_AUTH")]
     pub no_auth: bool,
+    /// How many registration jobs run at once.
+    #[arg(long, env = "SITETWIN_REGISTRATION_WORKERS", default_value_t = 1)]
+    pub registration_workers: usize,
 }
 
 impl ServeArgs {
@@ -44,6 +47,7 @@ impl ServeArgs {
         c.database_url = self.storage.database_url.clone();
         c.max_upload_bytes = self.max_upload_bytes;
         c.no_auth = self.no_auth;
+        c.registration_workers = self.registration_workers;
         c.worker_exe = std::env::current_exe().ok();
         c
     }

@@ -4,6 +4,9 @@
 //! The queue is in memory, but the truth is in the database: a cloud whose work is `pending` or
 //! `running` when the server stops is queued again at the next start-up, so no work is silently lost.
 
+pub mod registration_work;
+pub mod registrations;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

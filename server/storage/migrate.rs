@@ -7,8 +7,10 @@
 use super::{Backend, Db, StorageError};
 
 /// The migrations, in order. Append only: never edit one that has shipped.
-const MIGRATIONS: &[(i64, &str, &str)] =
-    &[(1, "foundation", include_str!("../../migrations/0001_foundation.sql"))];
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (1, "foundation", include_str!("../../migrations/0001_foundation.sql")),
+    (2, "registrations_map", include_str!("../../migrations/0002_registrations_map.sql")),
+];
 
 pub(super) async fn run(db: &Db) -> Result<(), StorageError> {
     let pool = db.pool();

@@ -6,6 +6,8 @@
 
 pub mod clouds;
 mod migrate;
+pub mod placements;
+pub mod registrations;
 pub mod sites;
 pub mod tokens;
 
