@@ -292,3 +292,111 @@ async fn refusals(app: &TestApp) {
     assert_eq!(s, 400, "a plain GET of the websocket is refused");
 }
 on_both_backends!(bad_requests, refusals);
+
+/// Shifts a local cloud into UTM 18N coordinates (as a georeferenced survey would deliver it).
+const UTM_OFFSET: [f64; 3] = [400_000.0, 4_300_000.0, 30.0];
+
+fn write_shifted(points: &[Point3<f64>], out: &std::path::Path) {
+    let shifted: Vec<Point3<f64>> = points.iter().map(|p| Point3::new(p.x + UTM_OFFSET[0], p.y + UTM_OFFSET[1], p.z + UTM_OFFSET[2])).collect();
+    sitetwin_registration::io::write_las(out, &sitetwin_registration::PointCloud::from_points(shifted), None, false).unwrap();
+}
+
+async fn wait_finished(app: &TestApp, rid: &str) -> Value {
+    wait_until(app, rid, "finished", |v| ["succeeded", "failed", "cancelled"].contains(&v["state"].as_str().unwrap())).await
+}
+
+/// Two georeferenced clouds are aligned in the site frame: the job's transform maps site-frame
+/// source onto site-frame target (checked through the CRS conversion, independently of the job), and
+/// the source is placed by it; a georef job places an SfM cloud by the camera-GPS similarity.
+async fn site_frame_jobs(app: &TestApp) {
+    let Some(indoor) = pair("3dmatch_indoor") else { return };
+    let site = new_site(app, "reg-geo").await;
+    let (original, _) = sitetwin_registration::io::read_file(&indoor.join("target.ply")).unwrap();
+    let gt = known_transform();
+    let moved: Vec<Point3<f64>> = original.points.iter().map(|p| Point3::from_homogeneous(gt.try_inverse().unwrap() * p.to_homogeneous()).unwrap()).collect();
+    let (t_path, s_path) = (app.dir.path().join("t_utm.las"), app.dir.path().join("s_utm.las"));
+    write_shifted(&original.points, &t_path);
+    write_shifted(&moved, &s_path);
+    let target = upload(app, &site, "?kind=uav&name=uav&crs=EPSG:32618", &t_path).await;
+    let source = upload(app, &site, "?kind=tls&name=tls&crs=EPSG:32618", &s_path).await;
+    let (_, s) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
+    let o = &s["origin"];
+    let frame = sitetwin_registration::geodesy::SiteFrame::new(sitetwin_registration::geodesy::Geodetic {
+        lat: o["lat"].as_f64().unwrap(),
+        lon: o["lon"].as_f64().unwrap(),
+        h: o["h"].as_f64().unwrap(),
+    })
+    .unwrap();
+    let utm = sitetwin_registration::geodesy::Crs::from_epsg(32618).unwrap();
+
+    let uri = format!("/api/v1/sites/{site}/registrations");
+    let (st, v) = app.json(json_request("POST", &uri, json!({"source": source, "target": target, "prior": {"rot_deg": 20, "trans_m": 2}}))).await;
+    assert_eq!(st, 202, "{v}");
+    let rid = v["id"].as_str().unwrap().to_string();
+    let done = wait_finished(app, &rid).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["result"]["frame"], "site");
+    let t_site = matrix(&done["result"]["transform"]);
+    // Where the truth sends sample source points, converted to the site frame independently.
+    let samples: Vec<Point3<f64>> = moved.iter().step_by(moved.len() / 7).copied().collect();
+    let to_utm = |p: &Point3<f64>| Point3::new(p.x + UTM_OFFSET[0], p.y + UTM_OFFSET[1], p.z + UTM_OFFSET[2]);
+    let src_site = frame.from_crs(&utm, &samples.iter().map(to_utm).collect::<Vec<_>>()).unwrap();
+    let truth: Vec<Point3<f64>> = samples.iter().map(|p| to_utm(&Point3::from_homogeneous(gt * p.to_homogeneous()).unwrap())).collect();
+    let dst_site = frame.from_crs(&utm, &truth).unwrap();
+    for (s, d) in src_site.iter().zip(&dst_site) {
+        let got = Point3::from_homogeneous(t_site * s.to_homogeneous()).unwrap();
+        assert!((got - d).norm() < 0.05, "site-frame transform puts {s} at {got}, truth {d}");
+    }
+    let (_, src_cloud) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds/{source}"))).await;
+    assert_eq!(src_cloud["placement"]["via"], "registration");
+    assert_eq!(src_cloud["placement"]["job_id"], rid.as_str());
+    assert_eq!(src_cloud["placement"]["by_crs"], true);
+    assert_eq!(matrix(&src_cloud["placement"]["transform"]), t_site, "composed with the target's identity placement");
+    let (_, tgt_cloud) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds/{target}"))).await;
+    assert_eq!(tgt_cloud["placement"]["via"], "crs");
+
+    // A georef job: cameras of an SfM reconstruction (scale 0.5, 30° yaw, offset) with their GPS.
+    let sim = nalgebra::Similarity3::new(nalgebra::Vector3::new(3.0, -2.0, 1.0), nalgebra::Vector3::z() * 30f64.to_radians(), 2.0);
+    let cams_site: Vec<Point3<f64>> = (0..6).map(|i| Point3::new(-20.0 + 8.0 * i as f64, 5.0 * (i % 3) as f64, 40.0 + i as f64)).collect();
+    let mut csv = String::from("name,x,y,z,lat,lon,h\n");
+    for (i, c) in cams_site.iter().enumerate() {
+        // GPS of a site-frame point: through UTM (site ≈ ENU around the origin) is not exact, so the
+        // camera's geodetic position is found by inverting `from_geodetic` with Newton steps.
+        let g = geodetic_of(&frame, c);
+        let sfm = sim.inverse_transform_point(c);
+        csv += &format!("img{i},{},{},{},{:.10},{:.10},{:.4}\n", sfm.x, sfm.y, sfm.z, g.lat, g.lon, g.h);
+    }
+    let sfm_cloud = app.dir.path().join("sfm.las");
+    let sfm_points: Vec<Point3<f64>> = original.points.iter().map(|p| sim.inverse_transform_point(p)).collect();
+    sitetwin_registration::io::write_las(&sfm_cloud, &sitetwin_registration::PointCloud::from_points(sfm_points), None, false).unwrap();
+    let sfm_id = upload(app, &site, "?kind=uav&name=sfm", &sfm_cloud).await;
+    let (st, v) = app.json(json_request("POST", &uri, json!({"kind": "georef", "source": sfm_id, "cameras_csv": csv}))).await;
+    assert_eq!(st, 202, "{v}");
+    let done = wait_finished(app, v["id"].as_str().unwrap()).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let m = matrix(&done["result"]["transform"]);
+    assert!((done["result"]["scale"].as_f64().unwrap() - 2.0).abs() < 1e-3, "{done}");
+    for c in &cams_site {
+        let got = Point3::from_homogeneous(m * sim.inverse_transform_point(c).to_homogeneous()).unwrap();
+        assert!((got - c).norm() < 0.01, "camera {c} placed at {got}");
+    }
+    let (_, placed) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds/{sfm_id}"))).await;
+    assert_eq!(placed["placement"]["via"], "georef");
+    assert_eq!(placed["placement"]["by_crs"], false);
+}
+on_both_backends!(site_frame, site_frame_jobs);
+
+/// The WGS84 position whose site-frame coordinates are `p` (Newton on `from_geodetic`).
+fn geodetic_of(frame: &sitetwin_registration::geodesy::SiteFrame, p: &Point3<f64>) -> sitetwin_registration::geodesy::Geodetic {
+    let mut g = frame.origin;
+    for _ in 0..10 {
+        let q = frame.from_geodetic(&g);
+        let (dx, dy, dz) = (p.x - q.x, p.y - q.y, p.z - q.z);
+        let lat_m = 111_320.0;
+        let lon_m = 111_320.0 * g.lat.to_radians().cos();
+        g.lat += dy / lat_m;
+        g.lon += dx / lon_m;
+        g.h += dz;
+    }
+    g
+}

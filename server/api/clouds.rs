@@ -113,6 +113,44 @@ pub struct Cloud {
     pub created_at: String,
     /// Background work.
     pub processing: ProcessingJson,
+    /// Where the cloud sits in the site frame, once known (read endpoints fill it in).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placement: Option<PlacementJson>,
+}
+
+/// A cloud's placement in the site frame: `p_site = transform · f(p_file)`, where `f` converts the
+/// cloud's CRS into the site frame when `by_crs` is true and is the identity otherwise.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PlacementJson {
+    /// `crs` (by its CRS alone), `registration` or `georef`.
+    pub via: String,
+    /// The job that placed it (absent for `crs`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job_id: Option<String>,
+    /// Whether the CRS conversion applies before `transform`.
+    pub by_crs: bool,
+    /// 4×4 row-major (rigid; a similarity for `georef`).
+    pub transform: Vec<[f64; 4]>,
+}
+
+impl From<crate::storage::placements::PlacementRow> for PlacementJson {
+    fn from(p: crate::storage::placements::PlacementRow) -> Self {
+        let m = p.transform;
+        PlacementJson {
+            job_id: (!p.job_id.is_empty()).then_some(p.job_id),
+            via: p.via,
+            by_crs: p.by_crs,
+            transform: (0..4).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect(),
+        }
+    }
+}
+
+/// The cloud's JSON with its placement.
+async fn with_placement(state: &AppState, row: CloudRow) -> Result<Cloud, ApiError> {
+    let placement = crate::storage::placements::effective(&state.db, &row).await?;
+    let mut cloud = Cloud::from(row);
+    cloud.placement = placement.map(PlacementJson::from);
+    Ok(cloud)
 }
 
 impl From<CloudRow> for Cloud {
@@ -136,6 +174,7 @@ impl From<CloudRow> for Cloud {
             bytes: c.bytes,
             created_at: rfc3339(c.created_us),
             processing: ProcessingJson { laz: WorkJson { state: c.laz_state.as_str(), error: c.laz_error, bytes: c.laz_bytes } },
+            placement: None,
         }
     }
 }
@@ -373,7 +412,11 @@ async fn list_clouds(
     ApiPath(site_id): ApiPath<String>,
 ) -> Result<axum::Json<Vec<Cloud>>, ApiError> {
     require_site(&state, &site_id).await?;
-    Ok(axum::Json(clouds::list(&state.db, &site_id).await?.into_iter().map(Cloud::from).collect()))
+    let mut out = Vec::new();
+    for row in clouds::list(&state.db, &site_id).await? {
+        out.push(with_placement(&state, row).await?);
+    }
+    Ok(axum::Json(out))
 }
 
 async fn require_cloud(state: &AppState, site_id: &str, cloud_id: &str) -> Result<CloudRow, ApiError> {
@@ -392,7 +435,8 @@ async fn get_cloud(
     State(state): State<AppState>,
     ApiPath((site_id, cloud_id)): ApiPath<(String, String)>,
 ) -> Result<axum::Json<Cloud>, ApiError> {
-    Ok(axum::Json(require_cloud(&state, &site_id, &cloud_id).await?.into()))
+    let row = require_cloud(&state, &site_id, &cloud_id).await?;
+    Ok(axum::Json(with_placement(&state, row).await?))
 }
 
 /// Delete a cloud and its files.
