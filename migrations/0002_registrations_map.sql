@@ -35,3 +35,32 @@ CREATE TABLE placements (
     updated_us   BIGINT NOT NULL
 );
 CREATE INDEX placements_by_site ON placements (site_id);
+
+-- Map builds (jobs) and the map versions they produce. A version's files live in
+-- DATA_DIR/maps/<site id>/ (v<N>.laz, v<N>.lod<k>.bin); `lod` describes the levels (JSON).
+CREATE TABLE map_builds (
+    id           TEXT PRIMARY KEY,
+    site_id      TEXT NOT NULL REFERENCES sites(id) ON DELETE CASCADE,
+    state        TEXT NOT NULL,             -- queued | running | succeeded | failed
+    reason       TEXT NOT NULL,             -- why it was asked for (request, registration …)
+    error        TEXT,
+    version      BIGINT,
+    created_us   BIGINT NOT NULL,
+    finished_us  BIGINT
+);
+CREATE INDEX map_builds_by_site ON map_builds (site_id, created_us);
+
+CREATE TABLE map_versions (
+    site_id      TEXT NOT NULL REFERENCES sites(id) ON DELETE CASCADE,
+    version      BIGINT NOT NULL,
+    build_id     TEXT NOT NULL,
+    points       BIGINT NOT NULL,
+    bytes        BIGINT NOT NULL,
+    min_x DOUBLE PRECISION NOT NULL, min_y DOUBLE PRECISION NOT NULL, min_z DOUBLE PRECISION NOT NULL,
+    max_x DOUBLE PRECISION NOT NULL, max_y DOUBLE PRECISION NOT NULL, max_z DOUBLE PRECISION NOT NULL,
+    sources      TEXT NOT NULL,             -- JSON: per source cloud, points in and kept
+    report       TEXT NOT NULL,             -- JSON: vertical-surface density before/after, coverage
+    lod          TEXT NOT NULL,             -- JSON: levels (voxel, points)
+    created_us   BIGINT NOT NULL,
+    PRIMARY KEY (site_id, version)
+);

@@ -29,13 +29,24 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     if resumed > 0 {
         tracing::info!(resumed, "resumed unfinished background work");
     }
-    let registrations =
-        crate::jobs::registrations::Registrations::new(db.clone(), files.clone(), config.worker_exe.clone(), config.registration_workers);
+    let changes = Arc::new(crate::twin::Changes::default());
+    let maps = crate::map::SiteMaps::new(db.clone(), files.clone(), changes.clone());
+    let rebuilt = maps.resume().await.map_err(|e| e.to_string())?;
+    if rebuilt > 0 {
+        tracing::info!(rebuilt, "resumed unfinished map builds");
+    }
+    let registrations = crate::jobs::registrations::Registrations::new(
+        db.clone(),
+        files.clone(),
+        config.worker_exe.clone(),
+        config.registration_workers,
+        Some(maps.clone()),
+    );
     let (again, failed) = registrations.resume().await.map_err(|e| e.to_string())?;
     if again + failed > 0 {
         tracing::info!(again, failed, "recovered unfinished registration jobs");
     }
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes: Arc::new(crate::twin::Changes::default()), registrations })
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, maps, registrations })
 }
 
 /// Runs the server until a shutdown signal.

@@ -5,6 +5,7 @@
 //! DATA_DIR/sitetwin.db            (SQLite, when embedded)
 //! DATA_DIR/tmp/                   uploads in flight; emptied at start-up
 //! DATA_DIR/clouds/<cloud id>/     original.<ext> (the file as uploaded), cloud.laz (derived)
+//! DATA_DIR/maps/<site id>/        v<N>.laz, v<N>.lod<k>.bin (site map versions; written once)
 //! ```
 //! A cloud's directory is put in place before its database row is written and removed after the row
 //! is deleted, so a crash can leave an orphaned directory but never a row without its file; start-up
@@ -42,6 +43,11 @@ impl DataDir {
     /// A cloud's directory.
     pub fn cloud_dir(&self, cloud_id: &str) -> PathBuf {
         self.root.join("clouds").join(cloud_id)
+    }
+
+    /// A site's map versions (`v<N>.laz`, `v<N>.lod<k>.bin`).
+    pub fn map_dir(&self, site_id: &str) -> PathBuf {
+        self.root.join("maps").join(site_id)
     }
 
     /// The LAZ copy of a cloud.

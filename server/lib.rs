@@ -12,6 +12,7 @@ pub mod config;
 pub mod files;
 pub mod ids;
 pub mod jobs;
+pub mod map;
 pub mod metrics;
 pub mod storage;
 pub mod synth;

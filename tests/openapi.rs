@@ -22,6 +22,12 @@ const EXPECTED: &[(&str, &str)] = &[
     ("get", "/api/v1/sites/{id}/clouds/{cid}/data"),
     ("get", "/api/v1/sites/{id}/registrations"),
     ("post", "/api/v1/sites/{id}/registrations"),
+    ("get", "/api/v1/sites/{id}/map"),
+    ("post", "/api/v1/sites/{id}/map"),
+    ("get", "/api/v1/sites/{id}/map/builds/{bid}"),
+    ("get", "/api/v1/sites/{id}/map/versions"),
+    ("get", "/api/v1/sites/{id}/map/lod"),
+    ("get", "/api/v1/sites/{id}/map/lod/{level}"),
     ("get", "/api/v1/registrations/{rid}"),
     ("delete", "/api/v1/registrations/{rid}"),
     ("get", "/api/v1/registrations/{rid}/events"),
@@ -51,7 +57,7 @@ async fn document_matches_router() {
 
     // Each documented operation reaches a handler: never the router's 404 or 405 fallback.
     for (method, path) in &documented {
-        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{rid}", "reg_x");
+        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{rid}", "reg_x").replace("{bid}", "map_x").replace("{level}", "0");
         let req = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(axum::body::Body::empty()).unwrap();
         let (s, _, body) = app.send(req).await;
         let text = String::from_utf8_lossy(&body);

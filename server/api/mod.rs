@@ -7,6 +7,7 @@ pub mod clouds;
 pub mod error;
 pub mod extract;
 mod health;
+mod map;
 mod middleware;
 pub mod registrations;
 pub mod sites;
@@ -43,6 +44,8 @@ pub struct AppState {
     pub jobs: Jobs,
     /// Notices that a site's cameras or map changed.
     pub changes: Arc<crate::twin::Changes>,
+    /// Site maps: builds, versions and the cached ray-marching surface.
+    pub maps: Arc<crate::map::SiteMaps>,
     /// The registration job runner.
     pub registrations: Arc<crate::jobs::registrations::Registrations>,
 }
@@ -75,6 +78,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(sites::router())
         .merge(clouds::router())
         .merge(registrations::router())
+        .merge(map::router())
         .merge(tokens::router())
         .split_for_parts()
 }

@@ -86,6 +86,7 @@ pub struct Registrations {
     exe: Option<PathBuf>,
     permits: Arc<Semaphore>,
     live: Mutex<HashMap<String, Arc<Live>>>,
+    maps: Option<Arc<crate::map::SiteMaps>>,
 }
 
 /// How a cancel request ended.
@@ -98,9 +99,11 @@ pub enum CancelOutcome {
 }
 
 impl Registrations {
-    /// A runner allowing `workers` concurrent jobs; `exe` is the `sitetwin` binary for child workers.
-    pub fn new(db: Db, files: DataDir, exe: Option<PathBuf>, workers: usize) -> Arc<Registrations> {
-        Arc::new(Registrations { db, files, exe, permits: Arc::new(Semaphore::new(workers.max(1))), live: Mutex::new(HashMap::new()) })
+    /// A runner allowing `workers` concurrent jobs; `exe` is the `sitetwin` binary for child workers;
+    /// `maps` (when given) gets a build request each time a job places a cloud.
+    pub fn new(db: Db, files: DataDir, exe: Option<PathBuf>, workers: usize, maps: Option<Arc<crate::map::SiteMaps>>) -> Arc<Registrations> {
+        let permits = Arc::new(Semaphore::new(workers.max(1)));
+        Arc::new(Registrations { db, files, exe, permits, live: Mutex::new(HashMap::new()), maps })
     }
 
     fn live_map(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<Live>>> {
@@ -276,6 +279,9 @@ impl Registrations {
         if store::finish(&self.db, &row.id, JobState::Succeeded, None, Some(&result.to_string())).await? {
             if let Some(p) = placement {
                 placements::upsert(&self.db, &p).await?;
+                if let Some(maps) = &self.maps {
+                    maps.request_build(&row.site_id, &format!("{} placed cloud {}", row.id, p.cloud_id)).await?;
+                }
             }
         }
         Ok(())

@@ -6,6 +6,7 @@
 
 pub mod clouds;
 mod migrate;
+pub mod maps;
 pub mod placements;
 pub mod registrations;
 pub mod sites;
