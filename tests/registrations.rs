@@ -400,3 +400,50 @@ fn geodetic_of(frame: &sitetwin_registration::geodesy::SiteFrame, p: &Point3<f64
     }
     g
 }
+
+/// Without a worker executable the job runs in-process: same result; a cancel is reported and the
+/// result discarded.
+async fn in_process_jobs(backend: common::Backend) {
+    let Some(app) = TestApp::start_with(backend, |c| {
+        c.no_auth = true;
+        c.worker_exe = None;
+    })
+    .await
+    else {
+        return;
+    };
+    if let Some(indoor) = pair("3dmatch_indoor") {
+        let site = new_site(&app, "reg-inproc").await;
+        let gt = known_transform();
+        let copy = app.dir.path().join("moved.las");
+        let c = moved_copy(&indoor.join("target.ply"), &gt, &copy);
+        let src = upload(&app, &site, "?name=src", &copy).await;
+        let tgt = upload(&app, &site, "?name=tgt", &indoor.join("target.ply")).await;
+        let uri = format!("/api/v1/sites/{site}/registrations");
+        let (_, v) = app.json(json_request("POST", &uri, json!({"source": src, "target": tgt}))).await;
+        let done = wait_finished(&app, v["id"].as_str().unwrap()).await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        let (rot, trans) = pose_error(&matrix(&done["result"]["transform"]), &gt, &c);
+        assert!(rot < 0.5 && trans < 0.1, "pose error {rot:.3}° / {trans:.3} m");
+        let (_, v) = app.json(json_request("POST", &uri, json!({"source": src, "target": tgt}))).await;
+        let rid = v["id"].as_str().unwrap().to_string();
+        let (s, cancelled) = app.json(request("DELETE", &format!("/api/v1/registrations/{rid}"))).await;
+        assert_eq!(s, 200);
+        assert!(cancelled["error"].as_str().unwrap().contains("discarded"), "{cancelled}");
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let after = job(&app, &rid).await;
+        assert_eq!(after["state"], "cancelled");
+        assert!(after["result"].is_null(), "{after}");
+    }
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_process_sqlite() {
+    in_process_jobs(common::Backend::Sqlite).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_process_postgres() {
+    in_process_jobs(common::Backend::Postgres).await;
+}

@@ -183,7 +183,8 @@ async fn delete_site(
     ApiPath(id): ApiPath<String>,
 ) -> Result<StatusCode, ApiError> {
     let clouds = sites::delete(&state.db, &id).await?.ok_or_else(|| ApiError::not_found(format!("no site with id `{id}`")))?;
-    let dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
+    let mut dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
+    dirs.push(state.files.map_dir(&id));
     // The rows are gone (committed); the files follow. A crash here leaves orphans that start-up sweeps.
     tokio::task::spawn_blocking(move || {
         for d in dirs {
