@@ -212,3 +212,110 @@ async fn rebuilt_after_registration(app: &TestApp) {
     panic!("no map version after the registration");
 }
 on_both_backends!(after_registration, rebuilt_after_registration);
+
+fn read_matrix(path: &std::path::Path) -> nalgebra::Matrix4<f64> {
+    let n: Vec<f64> = std::fs::read_to_string(path).unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+    nalgebra::Matrix4::from_fn(|r, c| n[r * 4 + c])
+}
+
+/// The synthetic site (small scale): a georeferenced UAV cloud and a TLS station whose compass and
+/// GPS leave it metres and degrees off. The station's registration job is checked against the true
+/// transform in the site frame, and the map it triggers against the clouds placed by the truth; the
+/// report shows the TLS raising the point density on vertical surfaces.
+async fn synthetic_site(app: &TestApp) {
+    let dir = app.dir.path().join("synth");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sitetwin"))
+        .args(["synth", "--seed", "1", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let manifest: Value = serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let origin = &manifest["site"]["origin"];
+    let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "synthetic", "origin": origin}))).await;
+    assert_eq!(s, 201, "{site}");
+    let site = site["id"].as_str().unwrap().to_string();
+    let uav = upload(app, &site, "?kind=uav&name=uav", &dir.join("uav_utm.laz")).await;
+    let tls = upload(app, &site, "?kind=tls&name=tls0", &dir.join("tls0.laz")).await;
+
+    let body = json!({"source": tls, "target": uav, "prior": {"rot_deg": 10, "trans_m": 5}});
+    let (s, job) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/registrations"), body)).await;
+    assert_eq!(s, 202, "{job}");
+    let rid = job["id"].as_str().unwrap();
+    let mut done = Value::Null;
+    for _ in 0..2400 {
+        let (_, j) = app.json(request("GET", &format!("/api/v1/registrations/{rid}"))).await;
+        if ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap()) {
+            done = j;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["result"]["frame"], "site");
+    let t_site = nalgebra::Matrix4::from_fn(|r, c| done["result"]["transform"][r][c].as_f64().unwrap());
+
+    // Truth in the site frame: F(T_gt · q) for the station's points q (F: UTM → site frame).
+    let frame = SiteFrame::new(Geodetic { lat: origin["lat"].as_f64().unwrap(), lon: origin["lon"].as_f64().unwrap(), h: origin["h"].as_f64().unwrap() }).unwrap();
+    let utm = Crs::from_epsg(32652).unwrap();
+    let gt = read_matrix(&dir.join("gt_tls0_to_uav_utm.txt"));
+    let (tls_cloud, _) = sitetwin_registration::io::read_file(&dir.join("tls0.laz")).unwrap();
+    let (uav_cloud, _) = sitetwin_registration::io::read_file(&dir.join("uav_utm.laz")).unwrap();
+    let tls_site = frame.from_crs(&utm, &tls_cloud.points).unwrap();
+    let moved: Vec<Point3<f64>> = tls_cloud.points.iter().map(|p| Point3::from_homogeneous(gt * p.to_homogeneous()).unwrap()).collect();
+    let tls_true = frame.from_crs(&utm, &moved).unwrap();
+    let errors = |t: &nalgebra::Matrix4<f64>| -> Vec<f64> {
+        let mut e: Vec<f64> = tls_site
+            .iter()
+            .zip(&tls_true)
+            .step_by(997)
+            .map(|(q, want)| (Point3::from_homogeneous(t * q.to_homogeneous()).unwrap() - want).norm())
+            .collect();
+        e.sort_by(f64::total_cmp);
+        e
+    };
+    let (before, after) = (errors(&nalgebra::Matrix4::identity()), errors(&t_site));
+    let median = |e: &[f64]| e[e.len() / 2];
+    eprintln!(
+        "synthetic tls0 → uav (site frame): median / worst sample error {:.3} / {:.3} m from the CRS alone, {:.3} / {:.3} m after the job",
+        median(&before),
+        before[before.len() - 1],
+        median(&after),
+        after[after.len() - 1]
+    );
+    // The bound is the registration library's accuracy on this pair (`sitetwin register` on the UTM
+    // files lands 0.3 m off at the scan's centre at this voxel), not the server's: what is checked
+    // here is that the site-frame conversion and the job hand that accuracy through unchanged.
+    assert!(median(&after) < 0.4 && median(&after) * 3.0 < median(&before), "median error {:.3} m (from {:.3})", median(&after), median(&before));
+
+    // The registration queued a map build; its points are the UAV's (by CRS) and the station's
+    // (by the truth) to within the registration error and the LAS millimetre.
+    let mut version = Value::Null;
+    for _ in 0..2400 {
+        let (_, v) = app.json(request("GET", &format!("/api/v1/sites/{site}/map/versions"))).await;
+        if let Some(v) = v.as_array().and_then(|a| a.first()) {
+            version = v.clone();
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(version["version"], 1, "no map after the registration");
+    let report = &version["report"];
+    eprintln!("synthetic map v1: {} points, sources {}, report {report}", version["points"], version["sources"]);
+    assert!(report["vertical_density_after"].as_f64().unwrap() > 2.0 * report["vertical_density_before"].as_f64().unwrap(), "{report}");
+    let (s, _, laz) = app.send(request("GET", &format!("/api/v1/sites/{site}/map"))).await;
+    assert_eq!(s, 200);
+    let file = app.dir.path().join("synthetic-map.laz");
+    std::fs::write(&file, &laz).unwrap();
+    let (map, _) = sitetwin_registration::io::read_file(&file).unwrap();
+    assert_eq!(map.points.len() as u64, version["points"].as_u64().unwrap());
+    let placed: Vec<Point3<f64>> = frame.from_crs(&utm, &uav_cloud.points).unwrap().into_iter().chain(tls_true).collect();
+    let tree = KdTree::new(&placed);
+    // Within the registration's error of the truly placed clouds (UAV points exactly, by CRS).
+    let far = map.points.iter().step_by(101).filter(|q| tree.nearest(q).unwrap().dist_sq.sqrt() > 1.0).count();
+    assert_eq!(far, 0, "map points more than 1 m from every truly placed point");
+    let uav_tree = KdTree::new(&frame.from_crs(&utm, &uav_cloud.points).unwrap());
+    let exact = map.points.iter().step_by(101).filter(|q| uav_tree.nearest(q).unwrap().dist_sq.sqrt() < 0.002).count();
+    assert!(exact > 0, "the UAV's points are in the map as placed by their CRS");
+}
+on_both_backends!(synthetic, synthetic_site);

@@ -130,17 +130,16 @@ pub struct PlacementJson {
     /// Whether the CRS conversion applies before `transform`.
     pub by_crs: bool,
     /// 4×4 row-major (rigid; a similarity for `georef`).
-    pub transform: Vec<[f64; 4]>,
+    pub transform: [[f64; 4]; 4],
 }
 
 impl From<crate::storage::placements::PlacementRow> for PlacementJson {
     fn from(p: crate::storage::placements::PlacementRow) -> Self {
-        let m = p.transform;
         PlacementJson {
             job_id: (!p.job_id.is_empty()).then_some(p.job_id),
             via: p.via,
             by_crs: p.by_crs,
-            transform: (0..4).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect(),
+            transform: crate::storage::placements::matrix_rows(&p.transform),
         }
     }
 }

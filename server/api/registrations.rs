@@ -192,10 +192,10 @@ fn validated_params(body: &CreateRegistration) -> Result<serde_json::Value, ApiE
             return Err(bad("init's upper-left 3×3 must be a rotation (orthonormal, determinant +1)".into()));
         }
     }
-    if let Some(t) = &body.thresholds {
-        if t.is_empty() || t.len() > MAX_THRESHOLDS || t.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
-            return Err(bad(format!("thresholds must be 1–{MAX_THRESHOLDS} positive numbers of metres")));
-        }
+    if let Some(t) = &body.thresholds
+        && (t.is_empty() || t.len() > MAX_THRESHOLDS || t.iter().any(|d| !(d.is_finite() && *d > 0.0)))
+    {
+        return Err(bad(format!("thresholds must be 1–{MAX_THRESHOLDS} positive numbers of metres")));
     }
     Ok(serde_json::json!({
         "voxel": voxel,

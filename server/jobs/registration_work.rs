@@ -18,6 +18,8 @@ use sitetwin_registration::pipeline::{Progress, Settings, VoxelSize, align};
 use sitetwin_registration::pose::{Prior, orthonormalise};
 use sitetwin_registration::RegistrationError;
 
+use crate::storage::placements::matrix_rows as rows;
+
 /// Everything a worker needs, written by the server as JSON.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct WorkSpec {
@@ -78,10 +80,6 @@ pub fn crs_from_text(text: &str) -> Result<Crs, String> {
         None => Crs::from_wkt(text),
     }
     .map_err(|e| e.to_string())
-}
-
-fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
-    [0, 1, 2, 3].map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]])
 }
 
 fn site_frame(spec: &WorkSpec) -> Result<SiteFrame, WorkError> {

@@ -273,15 +273,15 @@ impl Registrations {
         let t = Matrix4::from_fn(|r, c| outcome.transform[r][c]);
         let placement = self.placement_for(row, &t).await?;
         result["placement"] = match &placement {
-            Some(p) => serde_json::json!({"by_crs": p.by_crs, "transform": serde_json::from_str::<serde_json::Value>(&placements::matrix_to_json(&p.transform)).unwrap_or_default()}),
+            Some(p) => serde_json::json!({"by_crs": p.by_crs, "transform": placements::matrix_rows(&p.transform)}),
             None => serde_json::Value::Null,
         };
-        if store::finish(&self.db, &row.id, JobState::Succeeded, None, Some(&result.to_string())).await? {
-            if let Some(p) = placement {
-                placements::upsert(&self.db, &p).await?;
-                if let Some(maps) = &self.maps {
-                    maps.request_build(&row.site_id, &format!("{} placed cloud {}", row.id, p.cloud_id)).await?;
-                }
+        if store::finish(&self.db, &row.id, JobState::Succeeded, None, Some(&result.to_string())).await?
+            && let Some(p) = placement
+        {
+            placements::upsert(&self.db, &p).await?;
+            if let Some(maps) = &self.maps {
+                maps.request_build(&row.site_id, &format!("{} placed cloud {}", row.id, p.cloud_id)).await?;
             }
         }
         Ok(())

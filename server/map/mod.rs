@@ -24,6 +24,9 @@ use crate::files::DataDir;
 use crate::storage::Db;
 use crate::twin::Changes;
 
+/// A site's cached surface: the version it belongs to, and the cell its one build fills.
+type SurfaceSlot = (i64, Arc<tokio::sync::OnceCell<Arc<sitetwin_tracking::surface::SurfaceMap>>>);
+
 /// The site maps of every site (one per server, shared through `AppState`).
 pub struct SiteMaps {
     db: Db,
@@ -32,7 +35,7 @@ pub struct SiteMaps {
     /// Builds run one at a time (each uses every core).
     build_permit: Arc<tokio::sync::Semaphore>,
     /// Per site: the version whose surface is cached (or being built) and its cell.
-    surfaces: Mutex<HashMap<String, (i64, Arc<tokio::sync::OnceCell<Arc<sitetwin_tracking::surface::SurfaceMap>>>)>>,
+    surfaces: Mutex<HashMap<String, SurfaceSlot>>,
 }
 
 impl SiteMaps {

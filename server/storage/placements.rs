@@ -31,10 +31,14 @@ pub struct PlacementRow {
     pub updated_us: i64,
 }
 
+/// A 4×4 matrix's rows (the JSON form of transforms).
+pub fn matrix_rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
+    [0, 1, 2, 3].map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]])
+}
+
 /// A 4×4 matrix as row-major JSON.
 pub fn matrix_to_json(m: &Matrix4<f64>) -> String {
-    let rows: Vec<[f64; 4]> = (0..4).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect();
-    serde_json::to_string(&rows).unwrap_or_default()
+    serde_json::to_string(&matrix_rows(m)).unwrap_or_default()
 }
 
 /// Parses a row-major JSON 4×4 with finite entries.
