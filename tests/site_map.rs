@@ -317,5 +317,10 @@ async fn synthetic_site(app: &TestApp) {
     let uav_tree = KdTree::new(&frame.from_crs(&utm, &uav_cloud.points).unwrap());
     let exact = map.points.iter().step_by(101).filter(|q| uav_tree.nearest(q).unwrap().dist_sq.sqrt() < 0.002).count();
     assert!(exact > 0, "the UAV's points are in the map as placed by their CRS");
+    // The live pipeline's surface builds on this map.
+    let t0 = std::time::Instant::now();
+    let surface = app.state.maps.surface(&app.state.db, &site).await.unwrap().expect("a surface");
+    eprintln!("synthetic map surface built in {:.2} s", t0.elapsed().as_secs_f64());
+    assert_eq!(surface.version, 1);
 }
 on_both_backends!(synthetic, synthetic_site);
