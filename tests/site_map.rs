@@ -179,6 +179,23 @@ async fn map_versions(app: &TestApp) {
     let (s, _) = app.json(request("GET", &format!("/api/v1/sites/{site}/map?version=7"))).await;
     assert_eq!(s, 404);
 
+    // Deleting a placed cloud makes a version without it.
+    let (_, clouds) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds"))).await;
+    let tls = clouds.as_array().unwrap().iter().find(|c| c["kind"] == "tls").unwrap()["id"].as_str().unwrap().to_string();
+    let (s, _) = app.json(request("DELETE", &format!("/api/v1/sites/{site}/clouds/{tls}"))).await;
+    assert_eq!(s, 204);
+    let mut v3 = Value::Null;
+    for _ in 0..1200 {
+        let (_, v) = app.json(request("GET", &format!("/api/v1/sites/{site}/map/versions"))).await;
+        if v.as_array().unwrap().len() == 3 {
+            v3 = v[2].clone();
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(v3["sources"].as_array().map(Vec::len), Some(1), "version 3 has only the UAV: {v3}");
+    assert_eq!(v3["points"].as_u64().unwrap() as usize, p.uav.len());
+
     // A site with nothing placed: the build fails with a reason, and no version appears.
     let empty = new_site(app, "map-empty").await;
     let b = post_build(app, &empty).await;

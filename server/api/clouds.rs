@@ -452,6 +452,10 @@ async fn delete_cloud(
         return Err(ApiError::not_found(format!("site `{site_id}` has no cloud with id `{cloud_id}`")));
     }
     let _ = tokio::fs::remove_dir_all(state.files.cloud_dir(&cloud_id)).await;
+    // Its placement went with it: a site that has a map gets a new version without the cloud.
+    if crate::storage::maps::get_version(&state.db, &site_id, None).await?.is_some() {
+        state.maps.request_build(&site_id, &format!("cloud {cloud_id} deleted")).await?;
+    }
     Ok(StatusCode::NO_CONTENT)
 }
 

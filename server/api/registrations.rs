@@ -36,6 +36,8 @@ pub(super) fn router() -> OpenApiRouter<AppState> {
 
 /// Largest voxel accepted, metres (a site is not kilometres per voxel).
 const MAX_VOXEL_M: f64 = 100.0;
+/// Most unfinished jobs per site (each one is minutes of CPU; more is a mistake or an attack).
+const MAX_UNFINISHED_PER_SITE: i64 = 32;
 /// Most reported thresholds.
 const MAX_THRESHOLDS: usize = 16;
 
@@ -272,6 +274,11 @@ async fn create_registration(
     if needs_origin && site.origin.is_none() {
         return Err(ApiError::conflict(format!(
             "site `{site_id}` has no origin, so there is no site frame to align in; PATCH the site's origin or upload a georeferenced cloud first"
+        )));
+    }
+    if store::count_unfinished(&state.db, &site_id).await? >= MAX_UNFINISHED_PER_SITE {
+        return Err(ApiError::conflict(format!(
+            "site `{site_id}` already has {MAX_UNFINISHED_PER_SITE} registration jobs queued or running; wait for them or cancel some"
         )));
     }
     let row = RegistrationRow {

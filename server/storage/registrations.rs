@@ -175,6 +175,15 @@ pub async fn unfinished(db: &Db) -> Result<Vec<RegistrationRow>, StorageError> {
     Ok(rows.iter().map(from_row).collect::<Result<_, _>>()?)
 }
 
+/// How many of a site's jobs are queued or running.
+pub async fn count_unfinished(db: &Db, site_id: &str) -> Result<i64, StorageError> {
+    let row = sqlx::query("SELECT COUNT(*) AS n FROM registrations WHERE site_id = $1 AND state IN ('queued', 'running')")
+        .bind(site_id)
+        .fetch_one(db.pool())
+        .await?;
+    Ok(row.try_get::<i64, _>("n")?)
+}
+
 /// Queued → running, counting the attempt. `false` when the job is no longer queued (cancelled).
 pub async fn start(db: &Db, id: &str) -> Result<bool, StorageError> {
     let done = sqlx::query(
