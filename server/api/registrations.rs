@@ -72,7 +72,8 @@ pub struct CreateRegistration {
     /// Prior bounds (default unbounded).
     #[serde(default)]
     pub prior: Option<PriorJson>,
-    /// Initial transform source → target, 4×4 row-major (default identity).
+    /// Initial transform source → target, 4×4 row-major (default identity), in the frame the job
+    /// aligns in: the site frame when the clouds are georeferenced, the files' own otherwise.
     #[serde(default)]
     pub init: Option<[[f64; 4]; 4]>,
     /// Thresholds (metres) for fitness and inlier RMSE (default 1, 2, 3 × voxel).

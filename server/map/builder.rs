@@ -10,8 +10,13 @@ use crate::storage::{StorageError, clouds, placements, sites};
 use crate::timestamps::now_micros;
 
 impl SiteMaps {
-    /// Queues a build of `site_id`'s map; `reason` says why (shown in the build's JSON).
+    /// Queues a build of `site_id`'s map; `reason` says why (shown in the build's JSON). A build of
+    /// the site that is queued and not started yet already covers the request and is returned
+    /// instead, so several stations registered in a row make one version, not one each.
     pub async fn request_build(self: &Arc<Self>, site_id: &str, reason: &str) -> Result<MapBuildRow, StorageError> {
+        if let Some(pending) = maps::queued_build(&self.db, site_id).await? {
+            return Ok(pending);
+        }
         let row = maps::insert_build(&self.db, site_id, &crate::ids::new_id("map"), reason).await?;
         self.spawn(row.id.clone());
         Ok(row)

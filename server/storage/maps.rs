@@ -135,6 +135,15 @@ pub async fn unfinished_builds(db: &Db) -> Result<Vec<MapBuildRow>, StorageError
     Ok(rows.iter().map(build_from_row).collect::<Result<_, _>>()?)
 }
 
+/// A site's build that is queued and not yet started, if any (a new request joins it).
+pub async fn queued_build(db: &Db, site_id: &str) -> Result<Option<MapBuildRow>, StorageError> {
+    let row = sqlx::query(concat!("SELECT ", build_columns!(), " FROM map_builds WHERE site_id = $1 AND state = 'queued' ORDER BY created_us LIMIT 1"))
+        .bind(site_id)
+        .fetch_optional(db.pool())
+        .await?;
+    Ok(row.as_ref().map(build_from_row).transpose()?)
+}
+
 /// Sets a build's state.
 pub async fn set_build_state(db: &Db, id: &str, state: &str, error: Option<&str>, version: Option<i64>) -> Result<(), StorageError> {
     let finished = (state == "succeeded" || state == "failed").then(now_micros);
