@@ -20,10 +20,13 @@ pub struct Args {
     pub spec: PathBuf,
 }
 
+/// Writes one line; when the server has gone (the pipe is closed) there is no one to work for, so
+/// the worker stops at once instead of computing an answer nobody reads.
 fn emit(line: &serde_json::Value) {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{line}");
-    let _ = out.flush();
+    if writeln!(out, "{line}").and_then(|_| out.flush()).is_err() {
+        std::process::exit(1);
+    }
 }
 
 /// Runs one job and reports on stdout.
