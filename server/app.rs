@@ -35,8 +35,24 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     let changes = Arc::new(crate::twin::Changes::default());
     let live = Arc::new(crate::live::LiveHub::default());
     let objects = ObjectStore::start(db.clone(), StoreConfig::default().with_retention(config.position_retention));
-    let ingest = start_ingest(&db, &config, changes.clone(), live.clone(), objects.clone()).await?;
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest })
+    let maps = crate::map::SiteMaps::new(db.clone(), files.clone(), changes.clone());
+    let rebuilt = maps.resume().await.map_err(|e| e.to_string())?;
+    if rebuilt > 0 {
+        tracing::info!(rebuilt, "resumed unfinished map builds");
+    }
+    let registrations = crate::jobs::registrations::Registrations::new(
+        db.clone(),
+        files.clone(),
+        config.worker_exe.clone(),
+        config.registration_workers,
+        Some(maps.clone()),
+    );
+    let (again, failed) = registrations.resume().await.map_err(|e| e.to_string())?;
+    if again + failed > 0 {
+        tracing::info!(again, failed, "recovered unfinished registration jobs");
+    }
+    let ingest = start_ingest(&db, &config, changes.clone(), live.clone(), objects.clone(), maps.clone()).await?;
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations })
 }
 
 /// The ingest service, its consumer of fused steps (live clients first, then the object store), and
@@ -47,6 +63,7 @@ async fn start_ingest(
     changes: Arc<crate::twin::Changes>,
     live: Arc<crate::live::LiveHub>,
     objects: ObjectStore,
+    maps: Arc<crate::map::SiteMaps>,
 ) -> Result<Arc<Ingest>, String> {
     let (steps_tx, mut steps_rx) = tokio::sync::mpsc::channel::<Arc<crate::twin::FusedStep>>(1024);
     tokio::spawn(async move {
@@ -57,7 +74,7 @@ async fn start_ingest(
             }
         }
     });
-    let source = StoreSource::new(db.clone(), tokio::runtime::Handle::current());
+    let source = StoreSource::new(db.clone(), maps, tokio::runtime::Handle::current());
     let ingest = Arc::new(Ingest::new(LogWriter::start(db.clone()), source, changes, config.pipeline.clone(), steps_tx));
     let logged = crate::storage::ingest::sites_with_frames(db).await.map_err(|e| e.to_string())?;
     for (site_id, _) in &logged {

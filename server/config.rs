@@ -27,6 +27,8 @@ pub struct ServerConfig {
     pub pipeline: crate::ingest::RunnerConfig,
     /// How long fused positions are kept before each site's newest step (`None`: forever).
     pub position_retention: Option<Duration>,
+    /// How many registration jobs run at once (default 1: each one already uses every core).
+    pub registration_workers: usize,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -45,6 +47,7 @@ impl ServerConfig {
             worker_exe: None,
             pipeline: crate::ingest::RunnerConfig::default(),
             position_retention: Some(crate::objects::DEFAULT_RETENTION),
+            registration_workers: 1,
         }
     }
 
@@ -69,6 +72,9 @@ impl ServerConfig {
         }
         if self.background_workers == 0 {
             return Err("at least one background worker is needed".into());
+        }
+        if self.registration_workers == 0 {
+            return Err("--registration-workers must be at least 1".into());
         }
         Ok(())
     }

@@ -14,6 +14,7 @@ pub mod ids;
 pub mod ingest;
 pub mod jobs;
 pub mod live;
+pub mod map;
 pub mod metrics;
 pub mod objects;
 pub mod storage;

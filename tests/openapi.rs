@@ -29,6 +29,17 @@ const EXPECTED: &[(&str, &str)] = &[
     ("post", "/api/v1/cameras/{cid}/detections"),
     ("get", "/api/v1/cameras/{cid}/ingest"),
     ("get", "/api/v1/sites/{id}/pipeline"),
+    ("get", "/api/v1/sites/{id}/registrations"),
+    ("post", "/api/v1/sites/{id}/registrations"),
+    ("get", "/api/v1/sites/{id}/map"),
+    ("post", "/api/v1/sites/{id}/map"),
+    ("get", "/api/v1/sites/{id}/map/builds/{bid}"),
+    ("get", "/api/v1/sites/{id}/map/versions"),
+    ("get", "/api/v1/sites/{id}/map/lod"),
+    ("get", "/api/v1/sites/{id}/map/lod/{level}"),
+    ("get", "/api/v1/registrations/{rid}"),
+    ("delete", "/api/v1/registrations/{rid}"),
+    ("get", "/api/v1/registrations/{rid}/events"),
     ("get", "/api/v1/tokens"),
     ("post", "/api/v1/tokens"),
     ("delete", "/api/v1/tokens/{tid}"),
@@ -58,7 +69,7 @@ async fn document_matches_router() {
 
     // Each documented operation reaches a handler: never the router's 404 or 405 fallback.
     for (method, path) in &documented {
-        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{oid}", "obj_x");
+        let uri = path.replace("{id}", "site_x").replace("{cid}", "cld_x").replace("{tid}", "tok_x").replace("{oid}", "obj_x").replace("{rid}", "reg_x").replace("{bid}", "map_x").replace("{level}", "0");
         let req = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(axum::body::Body::empty()).unwrap();
         let (s, _, body) = app.send(req).await;
         let text = String::from_utf8_lossy(&body);

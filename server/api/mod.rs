@@ -10,8 +10,10 @@ pub mod extract;
 mod health;
 mod ingest;
 mod live;
+mod map;
 mod middleware;
 pub mod objects;
+pub mod registrations;
 pub mod sites;
 mod tokens;
 mod trajectory;
@@ -53,6 +55,10 @@ pub struct AppState {
     pub ingest: Arc<crate::ingest::Ingest>,
     /// The fused object database's writer.
     pub objects: crate::objects::ObjectStore,
+    /// Site maps: builds, versions and the cached ray-marching surface.
+    pub maps: Arc<crate::map::SiteMaps>,
+    /// The registration job runner.
+    pub registrations: Arc<crate::jobs::registrations::Registrations>,
 }
 
 #[derive(OpenApi)]
@@ -84,6 +90,8 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(clouds::router())
         .merge(cameras::router())
         .merge(live::router())
+        .merge(registrations::router())
+        .merge(map::router())
         .merge(tokens::router())
         .merge(ingest::router())
         .merge(objects::router())

@@ -187,7 +187,8 @@ async fn delete_site(
     state.live.close_site(&id);
     state.ingest.forget(&id);
     state.changes.cameras_changed(&id);
-    let dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
+    let mut dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
+    dirs.push(state.files.map_dir(&id));
     // The rows are gone (committed); the files follow. A crash here leaves orphans that start-up sweeps.
     tokio::task::spawn_blocking(move || {
         for d in dirs {

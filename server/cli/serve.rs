@@ -39,6 +39,9 @@ pub struct ServeArgs {
     /// How long fused positions are kept before each site's newest step (`7d`, `12h`, … or `off`).
     #[arg(long, env = "SITETWIN_POSITION_RETENTION", value_parser = retention_arg, default_value = "7d")]
     pub position_retention: RetentionArg,
+    /// How many registration jobs run at once.
+    #[arg(long, env = "SITETWIN_REGISTRATION_WORKERS", default_value_t = 1)]
+    pub registration_workers: usize,
 }
 
 /// A parsed `--position-retention` (`None`: keep forever).
@@ -58,6 +61,7 @@ impl ServeArgs {
         c.max_upload_bytes = self.max_upload_bytes;
         c.no_auth = self.no_auth;
         c.position_retention = self.position_retention.0;
+        c.registration_workers = self.registration_workers;
         c.worker_exe = std::env::current_exe().ok();
         c
     }

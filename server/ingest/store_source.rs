@@ -8,19 +8,21 @@ use sitetwin_tracking::multiview::CameraSetup;
 use tokio::runtime::Handle;
 
 use super::source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
+use crate::map::SiteMaps;
 use crate::storage::ingest::{self, LoggedFrame, ReplayCursor};
 use crate::storage::{Db, cameras, objects, sites};
 
 /// See the module docs.
 pub struct StoreSource {
     db: Db,
+    maps: Arc<SiteMaps>,
     handle: Handle,
 }
 
 impl StoreSource {
-    /// Over `db`; the blocking calls run their queries on `handle`'s runtime.
-    pub fn new(db: Db, handle: Handle) -> Arc<StoreSource> {
-        Arc::new(StoreSource { db, handle })
+    /// Over `db` and the site maps; the blocking calls run their queries on `handle`'s runtime.
+    pub fn new(db: Db, maps: Arc<SiteMaps>, handle: Handle) -> Arc<StoreSource> {
+        Arc::new(StoreSource { db, maps, handle })
     }
 }
 
@@ -48,8 +50,9 @@ impl SiteSource for StoreSource {
             .collect())
     }
 
-    fn map(&self, _site_id: &str) -> Result<Option<LiveMap>, String> {
-        Ok(None)
+    fn map(&self, site_id: &str) -> Result<Option<LiveMap>, String> {
+        let map = self.handle.block_on(self.maps.surface(&self.db, site_id))?;
+        Ok(map.map(|m| LiveMap { version: m.version, surface: m.surface }))
     }
 
     fn last_stored_us(&self, site_id: &str) -> Result<Option<i64>, String> {

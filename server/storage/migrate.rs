@@ -9,9 +9,10 @@ use super::{Backend, Db, StorageError};
 /// The migrations, in order. Append only: never edit one that has shipped.
 const MIGRATIONS: &[(i64, &str, &str)] = &[
     (1, "foundation", include_str!("../../migrations/0001_foundation.sql")),
+    (2, "registrations_map", include_str!("../../migrations/0002_registrations_map.sql")),
     (3, "cameras", include_str!("../../migrations/0003_cameras.sql")),
-    (5, "ingest", include_str!("../../migrations/0005_ingest.sql")),
     (4, "objects", include_str!("../../migrations/0004_objects.sql")),
+    (5, "ingest", include_str!("../../migrations/0005_ingest.sql")),
 ];
 
 pub(super) async fn run(db: &Db) -> Result<(), StorageError> {

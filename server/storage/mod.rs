@@ -9,6 +9,9 @@ pub mod clouds;
 pub mod ingest;
 mod migrate;
 pub mod objects;
+pub mod maps;
+pub mod placements;
+pub mod registrations;
 pub mod sites;
 pub mod tokens;
 
