@@ -127,11 +127,11 @@ fn logged(camera: &str, f: &FrameDetections, line: &str) -> LoggedFrame {
 async fn run(src: Arc<MemorySource>, frames: &[(String, FrameDetections, String)], config: RunnerConfig) -> Vec<Arc<FusedStep>> {
     let changes = Changes::default();
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel(1 << 16);
-    let handle = runner::spawn("site_test".into(), src.clone(), changes.watch("site_test"), config, out_tx, tokio::runtime::Handle::current());
+    let handle = runner::spawn("site_test".into(), src.clone(), changes.watch("site_test"), config, out_tx);
     for chunk in frames.chunks(50) {
         src.log.lock().unwrap().extend(chunk.iter().map(|(c, f, l)| logged(c, f, l)));
         let batch = chunk.iter().map(|(c, f, _)| IncomingFrame { camera_id: c.clone(), frame: f.clone() }).collect();
-        handle.tx.send(batch).await.unwrap();
+        handle.send(batch).await.unwrap();
     }
     let mut steps = Vec::new();
     // The runner flushes its re-ordering window once the input pauses.

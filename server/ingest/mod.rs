@@ -98,7 +98,7 @@ impl Ingest {
         let submitted = Submitted { accepted: fresh.len(), duplicates: new.len() - fresh.len() };
         if !fresh.is_empty() {
             let runner = self.runner(site_id);
-            if runner.tx.send(fresh).await.is_err() {
+            if runner.send(fresh).await.is_err() {
                 // The runner stopped (its site is being deleted); the frames are logged.
                 self.forget(site_id);
             }
@@ -125,7 +125,7 @@ impl Ingest {
     fn runner(&self, site_id: &str) -> RunnerHandle {
         let mut runners = self.runners.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(r) = runners.get(site_id)
-            && !r.tx.is_closed()
+            && r.is_alive()
         {
             return r.clone();
         }
@@ -135,7 +135,6 @@ impl Ingest {
             self.changes.watch(site_id),
             self.config.clone(),
             self.out.clone(),
-            tokio::runtime::Handle::current(),
         );
         runners.insert(site_id.to_string(), r.clone());
         r

@@ -17,6 +17,9 @@ use serde::Serialize;
 use sitetwin_registration::geodesy::SiteFrame;
 use sitetwin_tracking::io::FrameDetections;
 use sitetwin_tracking::multiview::{Cadence, CameraFrame, Method, PipelineConfig, SitePipeline, Step};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, TrySendError};
+
 use tokio::sync::{mpsc, watch};
 
 use super::output::{ObjectIds, fused_step};
@@ -80,10 +83,30 @@ pub struct RunnerStatus {
 /// Handle to a running site pipeline.
 #[derive(Debug, Clone)]
 pub struct RunnerHandle {
-    /// Frames for it.
-    pub tx: mpsc::Sender<Vec<IncomingFrame>>,
+    tx: std::sync::mpsc::SyncSender<Vec<IncomingFrame>>,
+    alive: Arc<AtomicBool>,
     /// Its status.
     pub status: Arc<Mutex<RunnerStatus>>,
+}
+
+impl RunnerHandle {
+    /// Passes frames on; waits (off the executor) while the runner's queue is full. An error means
+    /// the runner has stopped.
+    pub async fn send(&self, batch: Vec<IncomingFrame>) -> Result<(), ()> {
+        match self.tx.try_send(batch) {
+            Ok(()) => Ok(()),
+            Err(TrySendError::Disconnected(_)) => Err(()),
+            Err(TrySendError::Full(batch)) => {
+                let tx = self.tx.clone();
+                tokio::task::spawn_blocking(move || tx.send(batch).map_err(|_| ())).await.map_err(|_| ())?
+            }
+        }
+    }
+
+    /// Whether the runner thread still runs.
+    pub fn is_alive(&self) -> bool {
+        self.alive.load(Ordering::Acquire)
+    }
 }
 
 /// Starts the runner of `site_id` on a thread of its own.
@@ -93,9 +116,9 @@ pub fn spawn(
     changes: watch::Receiver<Generation>,
     config: RunnerConfig,
     out: mpsc::Sender<Arc<FusedStep>>,
-    handle: tokio::runtime::Handle,
 ) -> RunnerHandle {
-    let (tx, rx) = mpsc::channel(256);
+    let (tx, rx) = std::sync::mpsc::sync_channel(256);
+    let alive = Arc::new(AtomicBool::new(true));
     let status = Arc::new(Mutex::new(RunnerStatus { state: "starting".into(), ..RunnerStatus::default() }));
     let runner = Runner {
         site_id: site_id.clone(),
@@ -112,11 +135,16 @@ pub fn spawn(
         pending: Vec::new(),
         status: status.clone(),
     };
-    let spawned = std::thread::Builder::new().name(format!("pipeline-{site_id}")).spawn(move || runner.run(rx, changes, handle));
+    let flag = alive.clone();
+    let spawned = std::thread::Builder::new().name(format!("pipeline-{site_id}")).spawn(move || {
+        runner.run(rx, changes);
+        flag.store(false, Ordering::Release);
+    });
     if let Err(e) = spawned {
+        alive.store(false, Ordering::Release);
         set_state(&status, "stopped", Some(format!("cannot start the pipeline thread: {e}")));
     }
-    RunnerHandle { tx, status }
+    RunnerHandle { tx, alive, status }
 }
 
 fn set_state(status: &Mutex<RunnerStatus>, state: &str, detail: Option<String>) {
@@ -131,6 +159,8 @@ struct Slot {
     name: String,
     revision: i64,
     retired: bool,
+    /// Newest frame number and time passed to the pipeline.
+    newest_frame: Option<u64>,
     last_t: f64,
 }
 
@@ -166,30 +196,26 @@ enum Stop {
 }
 
 impl Runner {
-    fn run(mut self, mut rx: mpsc::Receiver<Vec<IncomingFrame>>, mut changes: watch::Receiver<Generation>, handle: tokio::runtime::Handle) {
+    /// The thread's loop. It waits on a std channel with a timeout (the idle flush) and polls the
+    /// change notices between batches, so nothing here needs the async runtime's timers: a runtime
+    /// shutting down cannot pull the clock from under it.
+    fn run(mut self, rx: std::sync::mpsc::Receiver<Vec<IncomingFrame>>, mut changes: watch::Receiver<Generation>) {
         let idle = Duration::from_secs_f64((self.config.reorder_window * 3.0).clamp(0.2, 2.0));
         let outcome = (|| -> Result<(), Stop> {
             self.reload()?;
             loop {
-                let next = handle.block_on(async {
-                    tokio::select! {
-                        batch = rx.recv() => Some(batch),
-                        changed = changes.changed() => { let _ = changed; None }
-                        _ = tokio::time::sleep(idle) => Some(Some(Vec::new())),
-                    }
-                });
-                match next {
-                    None => {
-                        changes.borrow_and_update();
-                        self.reload()?;
-                    }
-                    Some(None) => return Err(Stop::ServerStopping),
-                    Some(Some(batch)) if batch.is_empty() => self.flush()?,
-                    Some(Some(batch)) => {
+                if changes.has_changed().unwrap_or(false) {
+                    changes.borrow_and_update();
+                    self.reload()?;
+                }
+                match rx.recv_timeout(idle) {
+                    Ok(batch) => {
                         for f in batch {
                             self.accept(f)?;
                         }
                     }
+                    Err(RecvTimeoutError::Timeout) => self.flush()?,
+                    Err(RecvTimeoutError::Disconnected) => return Err(Stop::ServerStopping),
                 }
             }
         })();
@@ -248,7 +274,7 @@ impl Runner {
                 self.map = map;
                 self.slots = cameras
                     .iter()
-                    .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, last_t: f64::NEG_INFINITY })
+                    .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY })
                     .collect();
                 self.start_when_ready(&cameras)?;
             }
@@ -288,7 +314,7 @@ impl Runner {
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups
             .iter()
-            .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, last_t: f64::NEG_INFINITY })
+            .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY })
             .collect();
         match SitePipeline::new(setups.into_iter().map(|c| c.setup).collect(), Some(map.surface.clone()), config) {
             Ok(p) => Some(p),
@@ -395,10 +421,17 @@ impl Runner {
         if slot.retired {
             return Ok(());
         }
-        if pipeline.last_frame(index).is_some_and(|last| f.frame.frame <= last) && t > slot.last_t + RESTART_GAP_S {
+        if let Some(newest) = slot.newest_frame
+            && f.frame.frame <= newest
+        {
+            if t <= slot.last_t + RESTART_GAP_S {
+                // Already fused: a frame both replayed from the log and still queued live.
+                return Ok(());
+            }
             tracing::info!(site = %self.site_id, camera = %slot.name, frame = f.frame.frame, "camera restarted its frame count; its tracker starts afresh");
             let _ = pipeline.reset_camera(index);
         }
+        slot.newest_frame = Some(f.frame.frame);
         slot.last_t = slot.last_t.max(t);
         let steps = match pipeline.push(CameraFrame { camera: index, frame: f.frame.frame, t, detections: f.frame.detections }) {
             Ok(s) => s,
@@ -504,7 +537,7 @@ fn sync_cameras(pipeline: &mut SitePipeline, slots: &mut Vec<Slot>, cameras: &[L
         if !slots.iter().any(|s| s.id == c.id)
             && let Ok(_) = pipeline.add_camera(c.setup.clone())
         {
-            slots.push(Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, last_t: f64::NEG_INFINITY });
+            slots.push(Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY });
             tracing::info!(site = %site_id, camera = %c.setup.name, "camera joined the pipeline");
         }
     }

@@ -104,7 +104,7 @@ pub struct SitePipeline {
     buffer: ReorderBuffer<CameraFrame>,
     cadence: Cadence,
     pending_t: Option<f64>,
-    next_tick: Option<f64>,
+    next_tick: Option<i64>,
     stats: PipelineStats,
     tracker: TrackerConfig,
     fps: f64,
@@ -309,12 +309,14 @@ impl SitePipeline {
                     self.pending_t = Some(t);
                 }
                 Cadence::Fixed(s) => {
-                    let mut tick = self.next_tick.unwrap_or_else(|| (t / s).ceil() * s);
-                    while tick < t {
-                        steps.push(self.step(tick));
-                        tick += s;
+                    // Ticks are k·s for integer k, not a running sum: on an epoch clock (t ≈ 1.7e9 s)
+                    // adding s a thousand times drifts by tens of microseconds.
+                    let mut k = self.next_tick.unwrap_or_else(|| (t / s).ceil() as i64);
+                    while (k as f64) * s < t {
+                        steps.push(self.step(k as f64 * s));
+                        k += 1;
                     }
-                    self.next_tick = Some(tick);
+                    self.next_tick = Some(k);
                 }
             }
         }
