@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench_history;
 pub mod calibrate;
 pub mod convert;
 pub mod demo;
@@ -83,6 +84,9 @@ enum Command {
     Eval3d(eval_3d::Args),
     /// Convert the WILDTRACK dataset into cameras.json, detections.jsonl, truth.jsonl and a ground map.
     Wildtrack(wildtrack::Args),
+    /// Fill a fresh database with fused positions and time the history API (p50/p95 per query).
+    #[command(name = "bench-history")]
+    BenchHistory(bench_history::Args),
 }
 
 #[derive(Debug, Parser)]
@@ -124,6 +128,7 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Fuse(args)) => fuse::run(&args),
         Some(Command::Eval3d(args)) => eval_3d::run(&args),
         Some(Command::Wildtrack(args)) => wildtrack::run(&args),
+        Some(Command::BenchHistory(args)) => bench_history::run(&args),
     }
 }
 

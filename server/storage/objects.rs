@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use sqlx::any::AnyRow;
 use sqlx::{AssertSqlSafe, Row};
 
-use super::{Db, StorageError};
+use super::{Backend, Db, StorageError};
 use crate::twin::FusedStep;
 
 /// A stored object.
@@ -150,9 +150,16 @@ impl WriteBatch {
     }
 }
 
-/// Rows per multi-row INSERT: 400 positions × 24 columns = 9600 parameters, well under SQLite's
-/// 32766 and PostgreSQL's 65535.
-const ROWS_PER_STATEMENT: usize = 400;
+/// Rows per multi-row INSERT. PostgreSQL: 400 positions × 23 columns = 9200 parameters (its limit
+/// is 65535). SQLite: 16 rows, because it resolves each `$n` by a linear search of the statement's
+/// parameter names, so the cost of a statement grows with the square of its parameters — measured,
+/// 400-row statements load ~2 k rows/s, 10–20-row ones tens of thousands.
+fn rows_per_statement(backend: Backend) -> usize {
+    match backend {
+        Backend::Postgres => 400,
+        Backend::Sqlite => 16,
+    }
+}
 
 /// `INSERT INTO {head} VALUES ($1,…),(…) {tail}` for `rows` rows of `cols` columns.
 fn multi_row_sql(head: &str, cols: usize, rows: usize, tail: &str) -> String {
@@ -190,14 +197,14 @@ const BINDINGS_HEAD: &str = "object_bindings (object_id, camera_id, camera, trac
 const BINDINGS_TAIL: &str = "ON CONFLICT (object_id, camera_id, track) DO UPDATE SET camera = excluded.camera, \
     first_us = CASE WHEN excluded.first_us < object_bindings.first_us THEN excluded.first_us ELSE object_bindings.first_us END, \
     last_us = CASE WHEN excluded.last_us > object_bindings.last_us THEN excluded.last_us ELSE object_bindings.last_us END";
-/// Also used by the history benchmark's bulk load.
-pub(crate) const POSITIONS_HEAD: &str = "positions (object_id, site_id, t_us, x, y, z, lat, lon, h, \
+
+const POSITIONS_HEAD: &str = "positions (object_id, site_id, t_us, x, y, z, lat, lon, h, \
     cxx, cxy, cxz, cyy, cyz, czz, vx, vy, vz, method, predicted, degraded, sources, map_version)";
-pub(crate) const POSITIONS_COLS: usize = 23;
-pub(crate) const POSITIONS_TAIL: &str = "ON CONFLICT (object_id, t_us) DO NOTHING";
+const POSITIONS_COLS: usize = 23;
+const POSITIONS_TAIL: &str = "ON CONFLICT (object_id, t_us) DO NOTHING";
 
 /// Binds one position row's 23 values onto a query.
-pub(crate) fn bind_position<'q>(
+fn bind_position<'q>(
     mut q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
     site_id: &str,
     p: &PositionRow,
@@ -211,10 +218,15 @@ pub(crate) fn bind_position<'q>(
 }
 
 /// Inserts `rows` positions (site id, row) with multi-row statements inside `conn`'s transaction.
-pub(crate) async fn insert_positions(conn: &mut sqlx::AnyConnection, rows: &[(&str, &PositionRow)]) -> Result<(), sqlx::Error> {
-    let full = multi_row_sql(POSITIONS_HEAD, POSITIONS_COLS, ROWS_PER_STATEMENT, POSITIONS_TAIL);
-    for chunk in rows.chunks(ROWS_PER_STATEMENT) {
-        let sql = if chunk.len() == ROWS_PER_STATEMENT {
+pub(crate) async fn insert_positions(
+    backend: Backend,
+    conn: &mut sqlx::AnyConnection,
+    rows: &[(&str, &PositionRow)],
+) -> Result<(), sqlx::Error> {
+    let per = rows_per_statement(backend);
+    let full = multi_row_sql(POSITIONS_HEAD, POSITIONS_COLS, per, POSITIONS_TAIL);
+    for chunk in rows.chunks(per) {
+        let sql = if chunk.len() == per {
             full.clone()
         } else {
             multi_row_sql(POSITIONS_HEAD, POSITIONS_COLS, chunk.len(), POSITIONS_TAIL)
@@ -230,9 +242,10 @@ pub(crate) async fn insert_positions(conn: &mut sqlx::AnyConnection, rows: &[(&s
 
 /// Stores a batch in one transaction: all of it or none of it.
 pub async fn write_batch(db: &Db, batch: &WriteBatch) -> Result<(), sqlx::Error> {
+    let per = rows_per_statement(db.backend());
     let mut tx = db.pool().begin().await?;
     let objects: Vec<&ObjectRow> = batch.objects.values().collect();
-    for chunk in objects.chunks(ROWS_PER_STATEMENT) {
+    for chunk in objects.chunks(per) {
         let mut q = sqlx::query(AssertSqlSafe(multi_row_sql(OBJECTS_HEAD, 5, chunk.len(), OBJECTS_TAIL)));
         for o in chunk {
             q = q.bind(o.id.clone()).bind(o.site_id.clone()).bind(o.class.clone()).bind(o.first_us).bind(o.last_us);
@@ -240,7 +253,7 @@ pub async fn write_batch(db: &Db, batch: &WriteBatch) -> Result<(), sqlx::Error>
         q.execute(&mut *tx).await?;
     }
     let bindings: Vec<_> = batch.bindings.iter().collect();
-    for chunk in bindings.chunks(ROWS_PER_STATEMENT) {
+    for chunk in bindings.chunks(per) {
         let mut q = sqlx::query(AssertSqlSafe(multi_row_sql(BINDINGS_HEAD, 6, chunk.len(), BINDINGS_TAIL)));
         for ((object, camera_id, track), (camera, first, last)) in chunk {
             q = q.bind(object.clone()).bind(camera_id.clone()).bind(camera.clone()).bind(*track).bind(*first).bind(*last);
@@ -248,7 +261,7 @@ pub async fn write_batch(db: &Db, batch: &WriteBatch) -> Result<(), sqlx::Error>
         q.execute(&mut *tx).await?;
     }
     let positions: Vec<(&str, &PositionRow)> = batch.positions.values().map(|(s, p)| (s.as_str(), p)).collect();
-    insert_positions(&mut tx, &positions).await?;
+    insert_positions(db.backend(), &mut tx, &positions).await?;
     for (site, last) in &batch.progress {
         sqlx::query(
             "INSERT INTO object_progress (site_id, last_us) VALUES ($1, $2) ON CONFLICT (site_id) DO UPDATE SET \
