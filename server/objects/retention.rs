@@ -8,16 +8,27 @@ use super::StoreConfig;
 use crate::storage::Db;
 use crate::storage::objects;
 
-/// One pass over every site; returns the positions deleted. Errors are logged and the pass ends
-/// (the next one retries).
-pub(super) async fn run(db: &Db, config: &StoreConfig) -> u64 {
-    let Some(keep) = config.retention else { return 0 };
+/// What a pass did.
+pub(super) struct Pass {
+    /// Positions deleted.
+    pub deleted: u64,
+    /// False when the time budget ran out with old rows left (run again soon).
+    pub finished: bool,
+}
+
+/// One pass over every site, stopping early once `budget` is spent (the writer holds back batches
+/// meanwhile, so a large backlog is worked off in slices). Errors are logged and end the pass; the
+/// next one retries.
+pub(super) async fn run(db: &Db, config: &StoreConfig, budget: Option<std::time::Duration>) -> Pass {
+    let started = std::time::Instant::now();
+    let out_of_time = || budget.is_some_and(|b| started.elapsed() >= b);
+    let Some(keep) = config.retention else { return Pass { deleted: 0, finished: true } };
     let keep_us = i64::try_from(keep.as_micros()).unwrap_or(i64::MAX);
     let sites = match objects::progress(db).await {
         Ok(s) => s,
         Err(e) => {
             tracing::warn!(error = %e, "retention skipped");
-            return 0;
+            return Pass { deleted: 0, finished: true };
         }
     };
     let chunk = config.retention_chunk.max(1) as i64;
@@ -31,10 +42,13 @@ pub(super) async fn run(db: &Db, config: &StoreConfig) -> u64 {
                     if n < chunk as u64 {
                         break;
                     }
+                    if out_of_time() {
+                        return Pass { deleted, finished: false };
+                    }
                 }
                 Err(e) => {
                     tracing::warn!(error = %e, site, "retention stopped");
-                    return deleted;
+                    return Pass { deleted, finished: true };
                 }
             }
         }
@@ -45,5 +59,5 @@ pub(super) async fn run(db: &Db, config: &StoreConfig) -> u64 {
     if deleted > 0 {
         tracing::info!(deleted, "retention removed old positions");
     }
-    deleted
+    Pass { deleted, finished: true }
 }

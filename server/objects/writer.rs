@@ -16,14 +16,19 @@ use crate::storage::Db;
 use crate::storage::objects::{WriteBatch, write_batch};
 use crate::twin::FusedStep;
 
+/// Longest a scheduled retention pass holds the writer.
+const RETENTION_SLICE: Duration = Duration::from_millis(250);
+
 pub(super) async fn run(db: Db, config: StoreConfig, mut rx: mpsc::Receiver<Message>) {
     let mut next_retention = Instant::now() + config.retention_interval;
     loop {
         let first = tokio::select! {
             m = rx.recv() => m,
             _ = tokio::time::sleep_until(next_retention) => {
-                retention::run(&db, &config).await;
-                next_retention = Instant::now() + config.retention_interval;
+                let pass = retention::run(&db, &config, Some(RETENTION_SLICE)).await;
+                // A backlog is worked off in slices with batches committed in between.
+                let wait = if pass.finished { config.retention_interval } else { RETENTION_SLICE * 2 };
+                next_retention = Instant::now() + wait;
                 continue;
             }
         };
@@ -62,7 +67,7 @@ pub(super) async fn run(db: Db, config: StoreConfig, mut rx: mpsc::Receiver<Mess
             let _ = done.send(());
         }
         for done in retain {
-            let _ = done.send(retention::run(&db, &config).await);
+            let _ = done.send(retention::run(&db, &config, None).await.deleted);
         }
         if closed {
             break;
