@@ -53,9 +53,9 @@ fn object(id: &str, class: &str, p: [f64; 3], v: [f64; 3], k: usize, sources: Ve
         wgs84: wgs84(p),
         covariance: [[s, 0.001, 0.002], [0.001, 2.0 * s, 0.003], [0.002, 0.003, 3.0 * s]],
         velocity: v,
-        method: if k % 5 == 0 { "triangulated".into() } else { "raymarch".into() },
-        predicted: k % 11 == 0,
-        degraded: k % 13 == 0,
+        method: if k.is_multiple_of(5) { "triangulated".into() } else { "raymarch".into() },
+        predicted: k.is_multiple_of(11),
+        degraded: k.is_multiple_of(13),
         sources,
     }
 }

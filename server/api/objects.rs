@@ -215,7 +215,7 @@ pub(super) fn encode_cursor(tag: char, payload: &str) -> String {
 /// Decodes a cursor made by [`encode_cursor`] with the same tag.
 pub(super) fn decode_cursor(tag: char, cursor: &str) -> Result<String, ApiError> {
     let bad = || ApiError::bad_request("cursor is not one this endpoint gave out; pass next_cursor from the previous page unchanged");
-    if cursor.len() % 2 != 0 || cursor.len() > 1024 {
+    if !cursor.len().is_multiple_of(2) || cursor.len() > 1024 {
         return Err(bad());
     }
     let bytes: Option<Vec<u8>> = (0..cursor.len()).step_by(2).map(|i| u8::from_str_radix(cursor.get(i..i + 2)?, 16).ok()).collect();

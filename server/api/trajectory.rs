@@ -93,10 +93,10 @@ async fn get_trajectory(
     let to = p.to.as_deref().map(|t| time_param("to", t)).transpose()?;
     let after = p.cursor.as_deref().map(|c| decode_cursor('t', c)).transpose()?;
     let after: Option<i64> = after.map(|a| a.parse().map_err(|_| ApiError::bad_request("cursor is damaged; restart from the first page"))).transpose()?;
-    if let Some(m) = p.max_points {
-        if !(2..=MAX_LIMIT).contains(&m) {
-            return Err(ApiError::unprocessable(format!("max_points must be between 2 and {MAX_LIMIT}, got {m}")));
-        }
+    if let Some(m) = p.max_points
+        && !(2..=MAX_LIMIT).contains(&m)
+    {
+        return Err(ApiError::unprocessable(format!("max_points must be between 2 and {MAX_LIMIT}, got {m}")));
     }
     let object = require_object(&state, &oid).await?;
 

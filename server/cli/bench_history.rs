@@ -35,6 +35,9 @@ pub struct Args {
     /// Timed requests per query.
     #[arg(long, default_value_t = 200)]
     samples: usize,
+    /// Time the queries on this database's earlier fill instead of refusing a non-empty database.
+    #[arg(long)]
+    existing: bool,
 }
 
 /// Site clock start of the load: 2026-01-01T00:00:00Z.
@@ -62,78 +65,22 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
     let existing: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM (SELECT 1 FROM positions LIMIT 1) x")
         .fetch_one(db.pool())
         .await
-        .map_err(|e| CliError::Failed(e.to_string()))?;
-    if existing > 0 {
-        return Err(CliError::BadInput("the database already holds positions; bench-history fills a fresh one".into()));
-    }
-    let site = crate::storage::sites::insert(&db, &format!("bench-history {}", crate::ids::new_id("b")), None)
-        .await
-        .map_err(|e| CliError::Failed(e.to_string()))?;
-    let steps = args.positions.div_ceil(args.objects);
-    let period_us = (1e6 / args.rate).round() as i64;
-    let last_us = T0_US + (steps as i64 - 1) * period_us;
-    println!(
-        "bench-history: {:?}, {} positions = {} objects × {} steps at {} Hz ({:.0} s of site time)",
-        db.backend(),
-        steps * args.objects,
-        args.objects,
-        steps,
-        args.rate,
-        (last_us - T0_US) as f64 / 1e6
-    );
-
-    // Objects first (the positions reference them), then the positions in site-time order.
-    let ids: Vec<String> = (0..args.objects).map(|k| format!("obj_bench{k:06}")).collect();
-    {
-        let mut tx = db.pool().begin().await.map_err(fail)?;
-        for (k, id) in ids.iter().enumerate() {
-            sqlx::query("INSERT INTO objects (id, site_id, class, first_us, last_us) VALUES ($1, $2, $3, $4, $5)")
-                .bind(id)
-                .bind(&site.id)
-                .bind(if k % 10 == 0 { "truck" } else { "person" })
-                .bind(T0_US)
-                .bind(last_us)
-                .execute(&mut *tx)
-                .await
-                .map_err(fail)?;
+        .map_err(fail)?;
+    let (site_id, ids, last_us) = match (existing > 0, args.existing) {
+        (false, _) => fill(&db, args).await?,
+        (true, true) => previous_fill(&db).await?,
+        (true, false) => {
+            return Err(CliError::BadInput(
+                "the database already holds positions: bench-history fills a fresh one (or pass --existing to time the queries on its own earlier fill)".into(),
+            ));
         }
-        tx.commit().await.map_err(fail)?;
-    }
-    let started = Instant::now();
-    let per_tx = (20_000 / args.objects).max(1);
-    let mut step = 0;
-    let mut rows: Vec<PositionRow> = Vec::with_capacity((per_tx * args.objects) as usize);
-    while step < steps {
-        rows.clear();
-        let end = (step + per_tx).min(steps);
-        for s in step..end {
-            let t = T0_US + s as i64 * period_us;
-            for (k, id) in ids.iter().enumerate() {
-                rows.push(synthetic_position(id, k, t));
-            }
-        }
-        let refs: Vec<(&str, &PositionRow)> = rows.iter().map(|r| (site.id.as_str(), r)).collect();
-        let mut tx = db.pool().begin().await.map_err(fail)?;
-        insert_positions(db.backend(), &mut tx, &refs).await.map_err(fail)?;
-        tx.commit().await.map_err(fail)?;
-        step = end;
-        if step % (per_tx * 50) == 0 || step == steps {
-            let done = step * args.objects;
-            let secs = started.elapsed().as_secs_f64();
-            eprintln!("  loaded {done} positions in {secs:.0} s ({:.0} rows/s)", done as f64 / secs);
-        }
-    }
-    let load = started.elapsed();
-    println!("bulk load: {:.1} s, {:.0} positions/s", load.as_secs_f64(), (steps * args.objects) as f64 / load.as_secs_f64());
-    // Fresh statistics, as autovacuum (PostgreSQL) or `PRAGMA optimize` (SQLite) would have by now.
-    sqlx::query("ANALYZE").execute(db.pool()).await.map_err(fail)?;
+    };
 
     let app = crate::api::app(state.clone());
     let mut rng = StdRng::seed_from_u64(7);
     let hour_us = 3_600_000_000i64.min(last_us - T0_US);
     let sec = |us: i64| us as f64 / 1e6;
     type Make = Box<dyn Fn(&mut StdRng) -> String>;
-    let site_id = site.id.clone();
     let pick = {
         let ids = ids.clone();
         move |rng: &mut StdRng| ids[rng.random_range(0..ids.len())].clone()
@@ -226,6 +173,86 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
     }
     db.close().await;
     Ok(())
+}
+
+/// Stores the synthetic load; returns the site, the object ids and the newest step (µs).
+async fn fill(db: &crate::storage::Db, args: &Args) -> Result<(String, Vec<String>, i64), CliError> {
+    let site = crate::storage::sites::insert(db, &format!("bench-history {}", crate::ids::new_id("b")), None).await.map_err(fail)?;
+    let steps = args.positions.div_ceil(args.objects);
+    let period_us = (1e6 / args.rate).round() as i64;
+    let last_us = T0_US + (steps as i64 - 1) * period_us;
+    println!(
+        "bench-history: {:?}, {} positions = {} objects × {} steps at {} Hz ({:.0} s of site time)",
+        db.backend(),
+        steps * args.objects,
+        args.objects,
+        steps,
+        args.rate,
+        (last_us - T0_US) as f64 / 1e6
+    );
+    // Objects first (the positions reference them), then the positions in site-time order.
+    let ids: Vec<String> = (0..args.objects).map(|k| format!("obj_bench{k:06}")).collect();
+    let mut tx = db.pool().begin().await.map_err(fail)?;
+    for (k, id) in ids.iter().enumerate() {
+        sqlx::query("INSERT INTO objects (id, site_id, class, first_us, last_us) VALUES ($1, $2, $3, $4, $5)")
+            .bind(id)
+            .bind(&site.id)
+            .bind(if k % 10 == 0 { "truck" } else { "person" })
+            .bind(T0_US)
+            .bind(last_us)
+            .execute(&mut *tx)
+            .await
+            .map_err(fail)?;
+    }
+    tx.commit().await.map_err(fail)?;
+    let started = Instant::now();
+    let per_tx = (20_000 / args.objects).max(1);
+    let mut step = 0;
+    let mut rows: Vec<PositionRow> = Vec::with_capacity((per_tx * args.objects) as usize);
+    while step < steps {
+        rows.clear();
+        let end = (step + per_tx).min(steps);
+        for s in step..end {
+            let t = T0_US + s as i64 * period_us;
+            for (k, id) in ids.iter().enumerate() {
+                rows.push(synthetic_position(id, k, t));
+            }
+        }
+        let refs: Vec<(&str, &PositionRow)> = rows.iter().map(|r| (site.id.as_str(), r)).collect();
+        let mut tx = db.pool().begin().await.map_err(fail)?;
+        insert_positions(db.backend(), &mut tx, &refs).await.map_err(fail)?;
+        tx.commit().await.map_err(fail)?;
+        step = end;
+        if step % (per_tx * 50) == 0 || step == steps {
+            let done = step * args.objects;
+            let secs = started.elapsed().as_secs_f64();
+            eprintln!("  loaded {done} positions in {secs:.0} s ({:.0} rows/s)", done as f64 / secs);
+        }
+    }
+    let load = started.elapsed();
+    println!("bulk load: {:.1} s, {:.0} positions/s", load.as_secs_f64(), (steps * args.objects) as f64 / load.as_secs_f64());
+    // Fresh statistics, as autovacuum (PostgreSQL) or `PRAGMA optimize` (SQLite) would have by now.
+    sqlx::query("ANALYZE").execute(db.pool()).await.map_err(fail)?;
+    Ok((site.id, ids, last_us))
+}
+
+/// The site, objects and newest step of an earlier [`fill`] of this database.
+async fn previous_fill(db: &crate::storage::Db) -> Result<(String, Vec<String>, i64), CliError> {
+    use sqlx::Row;
+    let rows = sqlx::query(
+        "SELECT o.id, o.site_id, o.last_us FROM objects o JOIN sites s ON s.id = o.site_id \
+         WHERE s.name LIKE 'bench-history %' ORDER BY o.id",
+    )
+    .fetch_all(db.pool())
+    .await
+    .map_err(fail)?;
+    let first = rows.first().ok_or_else(|| CliError::BadInput("--existing: this database holds no earlier bench-history fill".into()))?;
+    let site: String = first.try_get("site_id").map_err(fail)?;
+    let last_us: i64 = first.try_get("last_us").map_err(fail)?;
+    let ids = rows.iter().map(|r| r.try_get::<String, _>("id")).collect::<Result<Vec<_>, _>>().map_err(fail)?;
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM positions").fetch_one(db.pool()).await.map_err(fail)?;
+    println!("bench-history: {:?}, timing the queries on an earlier fill of {n} positions, {} objects", db.backend(), ids.len());
+    Ok((site, ids, last_us))
 }
 
 fn fail(e: impl std::fmt::Display) -> CliError {

@@ -520,6 +520,10 @@ pub async fn trajectory_last(db: &Db, object_id: &str, to_us: i64, n: i64) -> Re
 
 /// Down-sampled positions: the first position in each time bucket `[origin + k·width, origin + (k+1)·width)`
 /// with `from_us <= t <= to_us`, oldest first, at most `limit` buckets.
+///
+/// One index probe per bucket (a recursive CTE enumerates the buckets, a correlated `MIN` finds each
+/// one's first position), so the cost follows the number of buckets, not of positions in the range:
+/// grouping every position of an hour by bucket instead took ~300 ms on PostgreSQL at 10 M rows.
 pub async fn trajectory_buckets(
     db: &Db,
     object_id: &str,
@@ -529,18 +533,27 @@ pub async fn trajectory_buckets(
     to_us: i64,
     limit: i64,
 ) -> Result<Vec<PositionRow>, StorageError> {
+    let width_us = width_us.max(1);
+    let first = (from_us - origin_us).max(0) / width_us;
+    let last = (to_us - origin_us).max(0) / width_us;
+    if from_us > to_us {
+        return Ok(Vec::new());
+    }
     let rows = sqlx::query(concat!(
-        "SELECT ",
+        "WITH RECURSIVE b(k) AS (SELECT $2 UNION ALL SELECT k + 1 FROM b WHERE k < $3) SELECT ",
         position_columns!(),
-        " FROM (SELECT MIN(t_us) AS t_us FROM positions WHERE object_id = $1 AND t_us >= $2 AND t_us <= $3 \
-                GROUP BY (t_us - $4) / $5) b \
-         JOIN positions p ON p.object_id = $1 AND p.t_us = b.t_us ORDER BY p.t_us LIMIT $6"
+        " FROM b JOIN positions p ON p.object_id = $1 AND p.t_us = \
+           (SELECT MIN(q.t_us) FROM positions q WHERE q.object_id = $1 \
+              AND q.t_us >= $4 + b.k * $5 AND q.t_us < $4 + (b.k + 1) * $5 AND q.t_us >= $6 AND q.t_us <= $7) \
+         ORDER BY b.k LIMIT $8"
     ))
     .bind(object_id)
-    .bind(from_us)
-    .bind(to_us)
+    .bind(first)
+    .bind(last)
     .bind(origin_us)
     .bind(width_us)
+    .bind(from_us)
+    .bind(to_us)
     .bind(limit)
     .fetch_all(db.pool())
     .await?;
