@@ -11,7 +11,8 @@
 //!
 //! Positions are keyed by (object, t): a step delivered twice (a re-send after a crash) stores once.
 //! Retention runs in the writer between batches, deleting positions older than `retention` before
-//! the site's newest step, a chunk at a time, then the objects left without positions.
+//! the site's newest step, a chunk at a time (a backlog in 250 ms slices with batches committed in
+//! between), then the objects left without positions.
 
 mod retention;
 mod writer;
@@ -124,6 +125,10 @@ impl std::fmt::Debug for ObjectStore {
 
 /// Longest accepted object, camera or class string (bytes).
 const MAX_TEXT: usize = 200;
+/// Most objects in one step and sources per object: far above any site, small enough that one
+/// hostile step cannot make a transaction unbounded.
+const MAX_OBJECTS: usize = 10_000;
+const MAX_SOURCES: usize = 256;
 
 impl ObjectStore {
     /// Starts the writer task on the current runtime.
@@ -169,7 +174,13 @@ fn validate(step: &FusedStep) -> Result<(), StoreError> {
     if step.site_id.is_empty() || step.site_id.len() > MAX_TEXT {
         return bad("the site id is empty or too long".into());
     }
+    if step.objects.len() > MAX_OBJECTS {
+        return bad(format!("{} objects in one step; at most {MAX_OBJECTS}", step.objects.len()));
+    }
     for o in &step.objects {
+        if o.sources.len() > MAX_SOURCES {
+            return bad(format!("object `{}` has {} sources; at most {MAX_SOURCES}", o.id, o.sources.len()));
+        }
         if o.id.is_empty() || o.id.len() > MAX_TEXT || o.class.len() > MAX_TEXT || o.method.len() > MAX_TEXT {
             return bad(format!("object `{}`: an id, class or method is empty or longer than {MAX_TEXT} bytes", o.id));
         }
