@@ -231,8 +231,12 @@ async fn fill(db: &crate::storage::Db, args: &Args) -> Result<(String, Vec<Strin
     }
     let load = started.elapsed();
     println!("bulk load: {:.1} s, {:.0} positions/s", load.as_secs_f64(), (steps * args.objects) as f64 / load.as_secs_f64());
-    // Fresh statistics, as autovacuum (PostgreSQL) or `PRAGMA optimize` (SQLite) would have by now.
-    sqlx::query("ANALYZE").execute(db.pool()).await.map_err(fail)?;
+    // PostgreSQL: fresh statistics, as autovacuum would have gathered by now. SQLite: none, as the
+    // server never runs ANALYZE (with the bundled STAT4 statistics the bucket query's plan turned
+    // value-dependent: p95 563 ms for 1 h / 500 points, against 32 ms without).
+    if db.backend() == crate::storage::Backend::Postgres {
+        sqlx::query("ANALYZE").execute(db.pool()).await.map_err(fail)?;
+    }
     Ok((site.id, ids, last_us))
 }
 
