@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench_history;
 pub mod calibrate;
 pub mod convert;
 pub mod demo;
@@ -87,6 +88,9 @@ enum Command {
     /// Run one registration job for the server (internal: the server starts it as a child process).
     #[command(name = "registration-worker", hide = true)]
     RegistrationWorker(registration_worker::Args),
+    /// Fill a fresh database with fused positions and time the history API (p50/p95 per query).
+    #[command(name = "bench-history")]
+    BenchHistory(bench_history::Args),
 }
 
 #[derive(Debug, Parser)]
@@ -129,6 +133,7 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Eval3d(args)) => eval_3d::run(&args),
         Some(Command::Wildtrack(args)) => wildtrack::run(&args),
         Some(Command::RegistrationWorker(args)) => registration_worker::run(&args),
+        Some(Command::BenchHistory(args)) => bench_history::run(&args),
     }
 }
 
