@@ -68,6 +68,7 @@ impl ServerConfig {
             return Err(format!("--reorder-window must be between 0 and 10 seconds, got {}", p.reorder_window));
         }
         if p.fusion_step.is_some_and(|s| !(s.is_finite() && s > 0.0 && s <= 10.0)) {
+            // (0 was turned into `None` by the flag parser: a step per input timestamp.)
             return Err("--fusion-step must be a positive number of seconds up to 10 (or 0 for a step per input timestamp)".into());
         }
         if self.background_workers == 0 {

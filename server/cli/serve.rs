@@ -42,6 +42,13 @@ pub struct ServeArgs {
     /// How many registration jobs run at once.
     #[arg(long, env = "SITETWIN_REGISTRATION_WORKERS", default_value_t = 1)]
     pub registration_workers: usize,
+    /// Re-ordering window across cameras, seconds: frames later than this behind the newest are fused
+    /// as late (clock skew, network jitter).
+    #[arg(long, env = "SITETWIN_REORDER_WINDOW", default_value_t = 0.1)]
+    pub reorder_window: f64,
+    /// Fusion step of the live pipeline, seconds (0: a step at each distinct input timestamp).
+    #[arg(long, env = "SITETWIN_FUSION_STEP", default_value_t = 0.1)]
+    pub fusion_step: f64,
 }
 
 /// A parsed `--position-retention` (`None`: keep forever).
@@ -62,6 +69,8 @@ impl ServeArgs {
         c.no_auth = self.no_auth;
         c.position_retention = self.position_retention.0;
         c.registration_workers = self.registration_workers;
+        c.pipeline.reorder_window = self.reorder_window;
+        c.pipeline.fusion_step = (self.fusion_step != 0.0).then_some(self.fusion_step);
         c.worker_exe = std::env::current_exe().ok();
         c
     }
