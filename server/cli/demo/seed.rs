@@ -115,8 +115,13 @@ async fn register(state: &AppState, site_id: &str, name: &str, tls: &str, uav: &
         let (_, job) = get(state, &format!("/api/v1/registrations/{id}")).await?;
         match job["state"].as_str() {
             Some("succeeded") => {
-                let rmse = &job["result"]["inlier_rmse"];
-                eprintln!("demo: {name} registered in {:.1} s (inlier RMSE {rmse})", job["seconds"].as_f64().unwrap_or_default());
+                // The tightest threshold's figures, as `sitetwin register` prints first.
+                let first = |key: &str| job["result"][key].as_object().and_then(|m| m.iter().next().map(|(d, v)| (d.clone(), v.as_f64().unwrap_or(f64::NAN))));
+                let summary = match (first("fitness"), first("inlier_rmse")) {
+                    (Some((d, f)), Some((_, r))) => format!("fitness {f:.3} and inlier RMSE {r:.3} m at {d} m"),
+                    _ => "no metrics".to_string(),
+                };
+                eprintln!("demo: {name} registered in {:.1} s ({summary})", job["seconds"].as_f64().unwrap_or_default());
                 return Ok(());
             }
             Some("failed") | Some("cancelled") => {
