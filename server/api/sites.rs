@@ -171,6 +171,10 @@ async fn patch_site(
         origin: body.origin.map(|o| o.map(validate_origin).transpose()).transpose()?,
     };
     let site = sites::update(&state.db, &id, &patch).await?.ok_or_else(|| ApiError::not_found(format!("no site with id `{id}`")))?;
+    if patch.origin.is_some() {
+        // A pipeline waiting for the origin starts; a moved origin changes every WGS84 position.
+        state.changes.site_changed(&id);
+    }
     Ok(axum::Json(site.into()))
 }
 

@@ -1,5 +1,5 @@
-//! Change notices per site: a site's cameras were added, edited or removed, or its map got a new
-//! version. The live pipeline watches them and rebuilds what depends on them; whoever makes a change
+//! Change notices per site: a site's cameras were added, edited or removed, its map got a new
+//! version, or its origin was set. The live pipeline watches them and rebuilds what depends on them; whoever makes a change
 //! calls the matching method after the change is stored.
 //!
 //! A `tokio::sync::watch` per site carries a pair of generation counters, so a watcher that was busy
@@ -17,6 +17,8 @@ pub struct Generation {
     pub cameras: u64,
     /// Bumped when the site's map gets a new version.
     pub map: u64,
+    /// Bumped when the site itself changes (its origin).
+    pub site: u64,
 }
 
 /// See the module docs (one per server, shared through `AppState`).
@@ -41,6 +43,11 @@ impl Changes {
         self.sender(site_id, |tx| tx.send_modify(|g| g.map += 1));
     }
 
+    /// `site_id`'s origin was set or moved.
+    pub fn site_changed(&self, site_id: &str) {
+        self.sender(site_id, |tx| tx.send_modify(|g| g.site += 1));
+    }
+
     fn sender<R>(&self, site_id: &str, f: impl FnOnce(&watch::Sender<Generation>) -> R) -> R {
         // A poisoned lock only means another thread panicked mid-insert; the map is still usable.
         let mut sites = self.sites.lock().unwrap_or_else(|e| e.into_inner());
@@ -62,8 +69,8 @@ mod tests {
         changes.map_changed("site_a");
         changes.map_changed("site_b");
         assert!(rx.has_changed().unwrap());
-        assert_eq!(*rx.borrow_and_update(), Generation { cameras: 2, map: 1 });
+        assert_eq!(*rx.borrow_and_update(), Generation { cameras: 2, map: 1, site: 0 });
         assert!(!rx.has_changed().unwrap());
-        assert_eq!(*changes.watch("site_b").borrow(), Generation { cameras: 0, map: 1 });
+        assert_eq!(*changes.watch("site_b").borrow(), Generation { cameras: 0, map: 1, site: 0 });
     }
 }

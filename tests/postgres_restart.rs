@@ -1,15 +1,23 @@
-//! Faults under the object store: a private PostgreSQL killed (`pg_ctl stop -m immediate`, its
-//! processes gone as after a crash) and restarted while steps keep coming. Writes must wait and
-//! retry, never fail or drop; every flushed step must be there afterwards, exactly once.
+//! A private PostgreSQL killed (`pg_ctl stop -m immediate`, its processes gone as after a crash) and
+//! restarted under load: under the object store, whose writes must wait and retry, never fail or
+//! drop, every flushed step there afterwards exactly once; and under camera ingest, where every
+//! acknowledged frame must be in the ingest log afterwards and ingest must go on.
 //!
 //! The instance is started by the test on a free port in a temporary directory (never the shared
 //! server); the test is skipped with a notice when `initdb`/`pg_ctl` are not installed.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
+
+use axum::body::Body;
+use axum::http::Request;
+use common::{Backend, TestApp, json_request};
+use serde_json::json;
 
 use sitetwin::objects::{ObjectStore, StoreConfig};
 use sitetwin::storage::Db;
@@ -175,4 +183,85 @@ async fn a_restarted_postgres_loses_no_acknowledged_step() {
     assert_eq!(distinct, 600);
     assert_eq!(store.last_t(&site.id).await.unwrap(), Some(step(&site.id, 599).t_micros()));
     db.close().await;
+}
+
+fn line(frame: u64) -> String {
+    json!({"camera": "gate", "frame": frame, "t": 1_765_000_000.0 + frame as f64 * 0.04,
+        "detections": [{"bbox": [300.0, 150.0, 320.0, 200.0], "score": 0.9, "class": "person"}]})
+    .to_string()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_postgres_loses_no_acknowledged_ingest_frame() {
+    let Some(pg) = PrivatePostgres::start().map(Arc::new) else { return };
+    sqlx::any::install_default_drivers();
+    {
+        use sqlx::Connection;
+        let mut admin = sqlx::AnyConnection::connect(&pg.url("postgres")).await.expect("connect to the private PostgreSQL");
+        sqlx::raw_sql("CREATE DATABASE ingest").execute(&mut admin).await.unwrap();
+        let _ = admin.close().await;
+    }
+    let url = pg.url("ingest");
+    let app = Arc::new(TestApp::start_with(Backend::Sqlite, |c| {
+        c.no_auth = true;
+        c.database_url = Some(url);
+    })
+    .await
+    .unwrap());
+    let (_, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "ingest", "origin": {"lat": 47.0, "lon": 8.0, "h": 400.0}}))).await;
+    let entry = json!({"id": "gate", "width": 640, "height": 360,
+        "intrinsics": {"fx": 500.0, "fy": 500.0, "cx": 319.5, "cy": 179.5, "distortion": [0.0, 0.0, 0.0, 0.0, 0.0]},
+        "extrinsics": {"rotation": [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]], "translation": [0.0, 8.0, 20.0]}});
+    let (s, cam) = app.json(json_request("POST", &format!("/api/v1/sites/{}/cameras", site["id"].as_str().unwrap()), entry)).await;
+    assert_eq!(s, 201, "{cam}");
+    let cid = cam["id"].as_str().unwrap().to_string();
+
+    // A camera posting batches of 5 frames while the database dies and comes back.
+    let acknowledged = Arc::new(AtomicUsize::new(0));
+    let producer = {
+        let (app, cid, acknowledged) = (app.clone(), cid.clone(), acknowledged.clone());
+        tokio::spawn(async move {
+            let mut refused = Vec::new();
+            for b in 0..200u64 {
+                let body: Vec<String> = (0..5).map(|k| line(b * 5 + k)).collect();
+                let req = Request::post(format!("/api/v1/cameras/{cid}/detections")).body(Body::from(body.join("\n"))).unwrap();
+                let (s, ack) = app.json(req).await;
+                match s.as_u16() {
+                    200 => {
+                        assert_eq!(ack["accepted"], 5, "{ack}");
+                        acknowledged.fetch_add(5, Ordering::SeqCst);
+                    }
+                    503 => refused.push(body),
+                    other => panic!("ingest answered {other} while the database restarted: {ack}"),
+                }
+                tokio::time::sleep(Duration::from_millis(3)).await;
+            }
+            refused
+        })
+    };
+    while acknowledged.load(Ordering::SeqCst) < 200 {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let crashed = tokio::task::spawn_blocking({
+        let pg = pg.clone();
+        move || pg.crash()
+    });
+    assert!(crashed.await.unwrap(), "kill the private PostgreSQL");
+    let during = acknowledged.load(Ordering::SeqCst);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let stalled = acknowledged.load(Ordering::SeqCst);
+    assert!(stalled <= during + 5, "nothing is acknowledged while the database is down ({during} → {stalled})");
+    let restarted = tokio::task::spawn_blocking({
+        let pg = pg.clone();
+        move || pg.up()
+    });
+    assert!(restarted.await.unwrap(), "restart the private PostgreSQL");
+    let refused = tokio::time::timeout(Duration::from_secs(90), producer).await.expect("ingest resumes after the restart").unwrap();
+    // The log retries for longer than this outage: nothing needed refusing.
+    assert!(refused.is_empty(), "{} batches refused", refused.len());
+    assert!(acknowledged.load(Ordering::SeqCst) > stalled, "frames are acknowledged again after the restart");
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM ingest_frames").fetch_one(app.state.db.pool()).await.unwrap();
+    assert_eq!(n as usize, acknowledged.load(Ordering::SeqCst), "every acknowledged frame is in the log, once");
+    assert_eq!(n, 1000);
+    app.state.db.close().await;
 }
