@@ -236,7 +236,11 @@ async fn e2e(backend: Backend) {
     tokio::time::sleep(Duration::from_millis(500)).await;
     collector.abort();
     let seen = seen.lock().unwrap().clone();
-    assert!(seen.len() > stored.len() / 4, "the live client saw {} of {} steps", seen.len(), stored.len());
+    // Frames go in faster than real time, so a busy client skips steps; it always ends on the newest.
+    let last = seen.last().expect("the live client saw steps");
+    assert_eq!(last["seq"], status["steps"], "the live client ends on the last step published: {}", last["seq"]);
+    let skipped: u64 = seen.iter().filter_map(|s| s["skipped"].as_u64()).sum();
+    assert_eq!(seen.iter().filter(|s| s["type"] == "step").count() as u64 + skipped, status["steps"].as_u64().unwrap(), "every step seen or counted as skipped");
     let by_t: BTreeMap<i64, &ObjectsLine> = stored.iter().map(|l| ((l.t * 1e6).round() as i64, l)).collect();
     let mut compared = 0;
     for step in seen.iter().filter(|s| s["type"] == "step") {

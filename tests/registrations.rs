@@ -7,7 +7,7 @@ mod common;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use common::{TestApp, json_request, request, upload_request};
+use common::{TestApp, json_request, request};
 use futures_util::StreamExt;
 use nalgebra::{Matrix4, Point3};
 use serde_json::{Value, json};
@@ -16,18 +16,6 @@ use tokio_tungstenite::tungstenite::Message;
 
 fn pair(name: &str) -> Option<PathBuf> {
     Some(common::shared_data()?.join("registration").join(name))
-}
-
-async fn new_site(app: &TestApp, name: &str) -> String {
-    let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": name}))).await;
-    assert_eq!(s, 201, "{site}");
-    site["id"].as_str().unwrap().to_string()
-}
-
-async fn upload(app: &TestApp, site: &str, query: &str, path: &std::path::Path) -> String {
-    let (s, v) = app.json(upload_request(&format!("/api/v1/sites/{site}/clouds{query}"), std::fs::read(path).unwrap())).await;
-    assert_eq!(s, 201, "{v}");
-    v["id"].as_str().unwrap().to_string()
 }
 
 async fn job(app: &TestApp, rid: &str) -> Value {
@@ -101,14 +89,14 @@ async fn serve(app: &TestApp) -> std::net::SocketAddr {
 /// ground truth's tolerance, its progress seen live; restarts re-run or fail interrupted jobs.
 async fn job_lifecycle(app: &TestApp) {
     let (Some(kitti), Some(indoor)) = (pair("kitti_velodyne"), pair("3dmatch_indoor")) else { return };
-    let site = new_site(app, "reg-life").await;
-    let k_src = upload(app, &site, "?kind=tls&name=k-src", &kitti.join("source.ply")).await;
-    let k_tgt = upload(app, &site, "?kind=tls&name=k-tgt", &kitti.join("target.ply")).await;
+    let site = app.new_site("reg-life").await;
+    let k_src = app.upload(&site, "?kind=tls&name=k-src", &kitti.join("source.ply")).await;
+    let k_tgt = app.upload(&site, "?kind=tls&name=k-tgt", &kitti.join("target.ply")).await;
     let gt = known_transform();
     let copy = app.dir.path().join("moved.las");
     let c = moved_copy(&indoor.join("target.ply"), &gt, &copy);
-    let i_src = upload(app, &site, "?kind=tls&name=i-src", &copy).await;
-    let i_tgt = upload(app, &site, "?kind=uav&name=i-tgt", &indoor.join("target.ply")).await;
+    let i_src = app.upload(&site, "?kind=tls&name=i-src", &copy).await;
+    let i_tgt = app.upload(&site, "?kind=uav&name=i-tgt", &indoor.join("target.ply")).await;
 
     // 1. The slow job (a fine voxel on the street scans) takes the only worker.
     let uri = format!("/api/v1/sites/{site}/registrations");
@@ -237,12 +225,12 @@ async fn expect(app: &TestApp, uri: &str, body: Value, status: u16, needle: &str
 /// Everything wrong with a request is a 4xx problem with a detail, and nothing is stored.
 async fn refusals(app: &TestApp) {
     let Some(indoor) = pair("3dmatch_indoor") else { return };
-    let site = new_site(app, "reg-bad").await;
-    let other = new_site(app, "reg-other").await;
-    let a = upload(app, &site, "?name=a", &indoor.join("source.ply")).await;
-    let b = upload(app, &site, "?name=b", &indoor.join("target.ply")).await;
-    let far = upload(app, &other, "?name=far", &indoor.join("target.ply")).await;
-    let geo = upload(app, &site, "?name=geo&crs=EPSG:32618", &indoor.join("target.ply")).await;
+    let site = app.new_site("reg-bad").await;
+    let other = app.new_site("reg-other").await;
+    let a = app.upload(&site, "?name=a", &indoor.join("source.ply")).await;
+    let b = app.upload(&site, "?name=b", &indoor.join("target.ply")).await;
+    let far = app.upload(&other, "?name=far", &indoor.join("target.ply")).await;
+    let geo = app.upload(&site, "?name=geo&crs=EPSG:32618", &indoor.join("target.ply")).await;
     let uri = format!("/api/v1/sites/{site}/registrations");
 
     expect(app, "/api/v1/sites/site_nope/registrations", json!({"source": a, "target": b}), 404, "site").await;
@@ -279,7 +267,7 @@ async fn refusals(app: &TestApp) {
     let csv = "x,y,z,lat,lon,h\n0,0,0,38.88,-76.56,10\n1,0,0,38.8801,-76.56,10\n0,1,0,38.88,-76.5601,10\n";
     // A georef job needs the site frame: this site got its origin from the georeferenced upload,
     // the other one has none.
-    let c = upload(app, &other, "?name=sfm", &indoor.join("source.ply")).await;
+    let c = app.upload(&other, "?name=sfm", &indoor.join("source.ply")).await;
     expect(app, &format!("/api/v1/sites/{other}/registrations"), json!({"source": c, "kind": "georef", "cameras_csv": csv}), 409, "origin").await;
     let (_, list) = app.json(request("GET", &uri)).await;
     assert_eq!(list, json!([]), "refused requests store nothing");
@@ -310,15 +298,15 @@ async fn wait_finished(app: &TestApp, rid: &str) -> Value {
 /// the source is placed by it; a georef job places an SfM cloud by the camera-GPS similarity.
 async fn site_frame_jobs(app: &TestApp) {
     let Some(indoor) = pair("3dmatch_indoor") else { return };
-    let site = new_site(app, "reg-geo").await;
+    let site = app.new_site("reg-geo").await;
     let (original, _) = sitetwin_registration::io::read_file(&indoor.join("target.ply")).unwrap();
     let gt = known_transform();
     let moved: Vec<Point3<f64>> = original.points.iter().map(|p| Point3::from_homogeneous(gt.try_inverse().unwrap() * p.to_homogeneous()).unwrap()).collect();
     let (t_path, s_path) = (app.dir.path().join("t_utm.las"), app.dir.path().join("s_utm.las"));
     write_shifted(&original.points, &t_path);
     write_shifted(&moved, &s_path);
-    let target = upload(app, &site, "?kind=uav&name=uav&crs=EPSG:32618", &t_path).await;
-    let source = upload(app, &site, "?kind=tls&name=tls&crs=EPSG:32618", &s_path).await;
+    let target = app.upload(&site, "?kind=uav&name=uav&crs=EPSG:32618", &t_path).await;
+    let source = app.upload(&site, "?kind=tls&name=tls&crs=EPSG:32618", &s_path).await;
     let (_, s) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
     let o = &s["origin"];
     let frame = sitetwin_registration::geodesy::SiteFrame::new(sitetwin_registration::geodesy::Geodetic {
@@ -369,7 +357,7 @@ async fn site_frame_jobs(app: &TestApp) {
     let sfm_cloud = app.dir.path().join("sfm.las");
     let sfm_points: Vec<Point3<f64>> = original.points.iter().map(|p| sim.inverse_transform_point(p)).collect();
     sitetwin_registration::io::write_las(&sfm_cloud, &sitetwin_registration::PointCloud::from_points(sfm_points), None, false).unwrap();
-    let sfm_id = upload(app, &site, "?kind=uav&name=sfm", &sfm_cloud).await;
+    let sfm_id = app.upload(&site, "?kind=uav&name=sfm", &sfm_cloud).await;
     let (st, v) = app.json(json_request("POST", &uri, json!({"kind": "georef", "source": sfm_id, "cameras_csv": csv}))).await;
     assert_eq!(st, 202, "{v}");
     let done = wait_finished(app, v["id"].as_str().unwrap()).await;
@@ -413,12 +401,12 @@ async fn in_process_jobs(backend: common::Backend) {
         return;
     };
     if let Some(indoor) = pair("3dmatch_indoor") {
-        let site = new_site(&app, "reg-inproc").await;
+        let site = app.new_site("reg-inproc").await;
         let gt = known_transform();
         let copy = app.dir.path().join("moved.las");
         let c = moved_copy(&indoor.join("target.ply"), &gt, &copy);
-        let src = upload(&app, &site, "?name=src", &copy).await;
-        let tgt = upload(&app, &site, "?name=tgt", &indoor.join("target.ply")).await;
+        let src = app.upload(&site, "?name=src", &copy).await;
+        let tgt = app.upload(&site, "?name=tgt", &indoor.join("target.ply")).await;
         let uri = format!("/api/v1/sites/{site}/registrations");
         let (_, v) = app.json(json_request("POST", &uri, json!({"source": src, "target": tgt}))).await;
         let done = wait_finished(&app, v["id"].as_str().unwrap()).await;

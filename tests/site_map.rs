@@ -8,7 +8,7 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
-use common::{TestApp, json_request, request, upload_request};
+use common::{TestApp, json_request, request};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 use sitetwin_registration::PointCloud;
@@ -19,18 +19,6 @@ const UTM_OFFSET: [f64; 3] = [400_000.0, 4_300_000.0, 30.0];
 
 fn to_utm(points: &[Point3<f64>]) -> Vec<Point3<f64>> {
     points.iter().map(|p| Point3::new(p.x + UTM_OFFSET[0], p.y + UTM_OFFSET[1], p.z + UTM_OFFSET[2])).collect()
-}
-
-async fn new_site(app: &TestApp, name: &str) -> String {
-    let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": name}))).await;
-    assert_eq!(s, 201, "{site}");
-    site["id"].as_str().unwrap().to_string()
-}
-
-async fn upload(app: &TestApp, site: &str, query: &str, path: &std::path::Path) -> String {
-    let (s, v) = app.json(upload_request(&format!("/api/v1/sites/{site}/clouds{query}"), std::fs::read(path).unwrap())).await;
-    assert_eq!(s, 201, "{v}");
-    v["id"].as_str().unwrap().to_string()
 }
 
 async fn wait_build(app: &TestApp, location: &str) -> Value {
@@ -68,12 +56,12 @@ async fn placed_site(app: &TestApp, name: &str) -> Option<Placed> {
     let split_x = xs[xs.len() / 2];
     let uav_local: Vec<Point3<f64>> = cloud.points.iter().step_by(4).copied().collect();
     let tls_local: Vec<Point3<f64>> = cloud.points.iter().filter(|p| p.x < split_x).copied().collect();
-    let site = new_site(app, name).await;
+    let site = app.new_site(name).await;
     let (u, t) = (app.dir.path().join(format!("{name}-uav.las")), app.dir.path().join(format!("{name}-tls.las")));
     sitetwin_registration::io::write_las(&u, &PointCloud::from_points(to_utm(&uav_local)), None, false).unwrap();
     sitetwin_registration::io::write_las(&t, &PointCloud::from_points(to_utm(&tls_local)), None, false).unwrap();
-    upload(app, &site, "?kind=uav&name=uav&crs=EPSG:32618", &u).await;
-    upload(app, &site, "?kind=tls&name=tls&crs=EPSG:32618", &t).await;
+    app.upload(&site, "?kind=uav&name=uav&crs=EPSG:32618", &u).await;
+    app.upload(&site, "?kind=tls&name=tls&crs=EPSG:32618", &t).await;
     let (_, s) = app.json(request("GET", &format!("/api/v1/sites/{site}"))).await;
     let frame = SiteFrame::new(Geodetic { lat: s["origin"]["lat"].as_f64().unwrap(), lon: s["origin"]["lon"].as_f64().unwrap(), h: s["origin"]["h"].as_f64().unwrap() }).unwrap();
     let utm = Crs::from_epsg(32618).unwrap();
@@ -197,7 +185,7 @@ async fn map_versions(app: &TestApp) {
     assert_eq!(v3["points"].as_u64().unwrap() as usize, p.uav.len());
 
     // A site with nothing placed: the build fails with a reason, and no version appears.
-    let empty = new_site(app, "map-empty").await;
+    let empty = app.new_site("map-empty").await;
     let b = post_build(app, &empty).await;
     assert_eq!(b["state"], "failed");
     assert!(b["error"].as_str().unwrap().contains("placed"), "{b}");
@@ -252,8 +240,8 @@ async fn synthetic_site(app: &TestApp) {
     let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "synthetic", "origin": origin}))).await;
     assert_eq!(s, 201, "{site}");
     let site = site["id"].as_str().unwrap().to_string();
-    let uav = upload(app, &site, "?kind=uav&name=uav", &dir.join("uav_utm.laz")).await;
-    let tls = upload(app, &site, "?kind=tls&name=tls0", &dir.join("tls0.laz")).await;
+    let uav = app.upload(&site, "?kind=uav&name=uav", &dir.join("uav_utm.laz")).await;
+    let tls = app.upload(&site, "?kind=tls&name=tls0", &dir.join("tls0.laz")).await;
 
     let body = json!({"source": tls, "target": uav, "prior": {"rot_deg": 10, "trans_m": 5}});
     let (s, job) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/registrations"), body)).await;

@@ -109,6 +109,21 @@ impl TestApp {
         }
     }
 
+    /// Creates a site named `name` (no origin); returns its id.
+    pub async fn new_site(&self, name: &str) -> String {
+        let (s, site) = self.json(json_request("POST", "/api/v1/sites", serde_json::json!({"name": name}))).await;
+        assert_eq!(s, 201, "{site}");
+        site["id"].as_str().unwrap().to_string()
+    }
+
+    /// Uploads the file at `path` to `site` with the query string `query` (`?kind=…`); returns the
+    /// cloud id.
+    pub async fn upload(&self, site: &str, query: &str, path: &Path) -> String {
+        let (s, v) = self.json(upload_request(&format!("/api/v1/sites/{site}/clouds{query}"), std::fs::read(path).unwrap())).await;
+        assert_eq!(s, 201, "{v}");
+        v["id"].as_str().unwrap().to_string()
+    }
+
     /// Sends a request into the router.
     pub async fn send(&self, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
         let response = api::app(self.state.clone()).oneshot(req).await.expect("infallible");
