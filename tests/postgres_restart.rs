@@ -114,6 +114,29 @@ impl Drop for PrivatePostgres {
     }
 }
 
+/// Once `after` items are acknowledged, kills the database, checks that at most `slack` more are
+/// acknowledged while it is down, and brings it back; returns the count while it was down.
+async fn outage(pg: &Arc<PrivatePostgres>, acknowledged: &AtomicUsize, after: usize, slack: usize) -> usize {
+    while acknowledged.load(Ordering::SeqCst) < after {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let crashed = tokio::task::spawn_blocking({
+        let pg = pg.clone();
+        move || pg.crash()
+    });
+    assert!(crashed.await.unwrap(), "kill the private PostgreSQL");
+    let during = acknowledged.load(Ordering::SeqCst);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let stalled = acknowledged.load(Ordering::SeqCst);
+    assert!(stalled <= during + slack, "nothing is acknowledged while the database is down ({during} → {stalled})");
+    let restarted = tokio::task::spawn_blocking({
+        let pg = pg.clone();
+        move || pg.up()
+    });
+    assert!(restarted.await.unwrap(), "restart the private PostgreSQL");
+    stalled
+}
+
 fn step(site: &str, i: usize) -> Arc<FusedStep> {
     let objects = (0..5)
         .map(|k| FusedPosition {
@@ -158,23 +181,7 @@ async fn a_restarted_postgres_loses_no_acknowledged_step() {
         })
     };
     // Kill the database once some steps are acknowledged, keep it down a while, bring it back.
-    while acknowledged.load(Ordering::SeqCst) < 100 {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    let crashed = tokio::task::spawn_blocking({
-        let pg = pg.clone();
-        move || pg.crash()
-    });
-    assert!(crashed.await.unwrap(), "kill the private PostgreSQL");
-    let during = acknowledged.load(Ordering::SeqCst);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let stalled = acknowledged.load(Ordering::SeqCst);
-    assert!(stalled <= during + 20, "nothing is acknowledged while the database is down ({during} → {stalled})");
-    let restarted = tokio::task::spawn_blocking({
-        let pg = pg.clone();
-        move || pg.up()
-    });
-    assert!(restarted.await.unwrap(), "restart the private PostgreSQL");
+    outage(&pg, &acknowledged, 100, 20).await;
     tokio::time::timeout(Duration::from_secs(60), producer).await.expect("ingest resumes after the restart").unwrap();
     store.flush().await.unwrap();
 
@@ -235,23 +242,7 @@ async fn a_restarted_postgres_loses_no_acknowledged_ingest_frame() {
             refused
         })
     };
-    while acknowledged.load(Ordering::SeqCst) < 200 {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    let crashed = tokio::task::spawn_blocking({
-        let pg = pg.clone();
-        move || pg.crash()
-    });
-    assert!(crashed.await.unwrap(), "kill the private PostgreSQL");
-    let during = acknowledged.load(Ordering::SeqCst);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let stalled = acknowledged.load(Ordering::SeqCst);
-    assert!(stalled <= during + 5, "nothing is acknowledged while the database is down ({during} → {stalled})");
-    let restarted = tokio::task::spawn_blocking({
-        let pg = pg.clone();
-        move || pg.up()
-    });
-    assert!(restarted.await.unwrap(), "restart the private PostgreSQL");
+    let stalled = outage(&pg, &acknowledged, 200, 5).await;
     let refused = tokio::time::timeout(Duration::from_secs(90), producer).await.expect("ingest resumes after the restart").unwrap();
     assert!(acknowledged.load(Ordering::SeqCst) > stalled, "frames are acknowledged again after the restart");
     // A batch refused with 503 (its camera could not be looked up while the database was down)
