@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench_history;
+pub mod bench_live;
 pub mod calibrate;
 pub mod convert;
 pub mod demo;
@@ -91,6 +92,9 @@ enum Command {
     /// Fill a fresh database with fused positions and time the history API (p50/p95 per query).
     #[command(name = "bench-history")]
     BenchHistory(bench_history::Args),
+    /// Cameras streaming detections over websockets and viewers on the live websocket: ingest → live latency.
+    #[command(name = "bench-live")]
+    BenchLive(bench_live::Args),
 }
 
 #[derive(Debug, Parser)]
@@ -134,6 +138,7 @@ fn dispatch(command: Option<Command>) -> Result<(), CliError> {
         Some(Command::Wildtrack(args)) => wildtrack::run(&args),
         Some(Command::RegistrationWorker(args)) => registration_worker::run(&args),
         Some(Command::BenchHistory(args)) => bench_history::run(&args),
+        Some(Command::BenchLive(args)) => bench_live::run(&args),
     }
 }
 

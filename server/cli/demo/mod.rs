@@ -4,7 +4,7 @@
 //! ([`seed`]: upload, registration jobs, camera calibration) and fed by its cameras' detections
 //! replayed in real time, in a loop ([`replay`]).
 
-mod api;
+pub(super) mod api;
 mod replay;
 mod seed;
 
