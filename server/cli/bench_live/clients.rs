@@ -52,6 +52,9 @@ pub struct Schedule {
     pub stop_at: Instant,
 }
 
+/// How long a camera waits for its last acks after it stopped sending.
+const ACK_PATIENCE: Duration = Duration::from_secs(60);
+
 /// What one camera client saw in the measured period.
 #[derive(Default)]
 pub struct IngestStats {
@@ -129,10 +132,11 @@ pub async fn camera(addr: SocketAddr, camera: Arc<BenchCamera>, crowd: Arc<Crowd
         }
         frame += 1;
     }
-    // Close; the reader ends with the server's close, after the last acks.
+    // Close; the reader ends with the server's close, after the last acks (a backlog may hold
+    // them for seconds).
     let _ = sink.send(Message::Close(None)).await;
     let mut reader = reader;
-    let read = match tokio::time::timeout(Duration::from_secs(5), &mut reader).await {
+    let read = match tokio::time::timeout(ACK_PATIENCE, &mut reader).await {
         Ok(r) => r.ok(),
         Err(_) => {
             reader.abort();

@@ -30,12 +30,17 @@ pub fn associate(cfg: &FusionConfig, objects: &[Object], bindings: &HashMap<(usi
             if o.family != family {
                 continue;
             }
-            let Some((d2, _)) = o.filter.gate(&obs.point.position, &obs.point.covariance) else { continue };
+            // The Euclidean gate first: it is a subtraction where the χ² gate is a Cholesky
+            // factorisation, and on a site with many cameras most pairs are metres apart.
             let unseen = (t - o.last_seen).max(0.0);
             let base = if family == Family::Person { cfg.person_gate } else { cfg.machine_gate };
             let gate_m = base + cfg.max_speed * (unseen - cfg.coast_after).clamp(0.0, cfg.gate_growth_time);
             let apart = (obs.point.position - o.filter.position()).xy().norm();
-            if d2 > cfg.gate_chi2 || apart > gate_m {
+            if apart > gate_m {
+                continue;
+            }
+            let Some((d2, _)) = o.filter.gate(&obs.point.position, &obs.point.covariance) else { continue };
+            if d2 > cfg.gate_chi2 {
                 continue;
             }
             let mut c = d2 + cfg.staleness_cost * unseen.min(10.0);

@@ -17,11 +17,12 @@ pub fn merge_duplicates(f: &mut Fusion, t: f64) {
     for (a, &i) in recent.iter().enumerate() {
         for &j in &recent[a + 1..] {
             let (oi, oj) = (&f.objects[i], &f.objects[j]);
-            let key = (oi.id.min(oj.id), oi.id.max(oj.id));
-            if oi.family != oj.family || f.distinct.contains(&key) {
+            // Distance before the hash look-up: almost every pair is far apart.
+            if oi.family != oj.family || (oi.filter.position() - oj.filter.position()).xy().norm() > cfg.merge_distance {
                 continue;
             }
-            if (oi.filter.position() - oj.filter.position()).xy().norm() > cfg.merge_distance {
+            let key = (oi.id.min(oj.id), oi.id.max(oj.id));
+            if f.distinct.contains(&key) {
                 continue;
             }
             still_close.push(key);
