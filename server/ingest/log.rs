@@ -107,12 +107,13 @@ async fn commit_with_retry(db: &Db, batch: &[Append]) -> Result<Vec<Vec<bool>>, 
 }
 
 async fn commit(db: &Db, batch: &[Append]) -> Result<Vec<Vec<bool>>, crate::storage::StorageError> {
+    // Every caller's frames in one multi-row statement (per 500 rows), not one statement per
+    // caller: a websocket camera sends one frame per message, and on PostgreSQL a round trip per
+    // frame capped the log at about a thousand frames/s.
+    let frames: Vec<LoggedFrame> = batch.iter().flat_map(|a| a.frames.iter().cloned()).collect();
     let mut tx = db.pool().begin().await?;
-    let received = now_micros();
-    let mut flags = Vec::with_capacity(batch.len());
-    for a in batch {
-        flags.push(ingest::append(&mut tx, &a.frames, received).await?);
-    }
+    let all = ingest::append(&mut tx, &frames, now_micros()).await?;
     tx.commit().await?;
-    Ok(flags)
+    let mut all = all.into_iter();
+    Ok(batch.iter().map(|a| all.by_ref().take(a.frames.len()).collect()).collect())
 }

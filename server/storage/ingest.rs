@@ -36,7 +36,7 @@ pub struct ReplayCursor {
 const ROWS_PER_STATEMENT: usize = 500;
 
 /// Inserts the frames inside `tx`; returns, per frame, whether it was new (`false`: the same camera,
-/// time and frame number were logged before — a re-send).
+/// time and frame number were logged before — a re-send, or a repeat earlier in `frames`).
 pub async fn append(tx: &mut sqlx::Transaction<'_, sqlx::Any>, frames: &[LoggedFrame], received_us: i64) -> Result<Vec<bool>, StorageError> {
     let mut inserted = std::collections::HashSet::new();
     for chunk in frames.chunks(ROWS_PER_STATEMENT) {
@@ -59,7 +59,8 @@ pub async fn append(tx: &mut sqlx::Transaction<'_, sqlx::Any>, frames: &[LoggedF
             inserted.insert(key);
         }
     }
-    Ok(frames.iter().map(|f| inserted.contains(&(f.camera_id.clone(), f.t_us, f.frame as i64))).collect())
+    // A key is new once: a frame given twice in one call is new the first time only.
+    Ok(frames.iter().map(|f| inserted.remove(&(f.camera_id.clone(), f.t_us, f.frame as i64))).collect())
 }
 
 /// Up to `limit` frames of `site_id` with `t_us >= from_us`, after `after` if given, in
