@@ -32,14 +32,30 @@ pub struct ReplayCursor {
     pub frame: u64,
 }
 
-/// Rows per INSERT statement (6 parameters each; well under both backends' parameter limits).
-const ROWS_PER_STATEMENT: usize = 500;
+/// Rows per INSERT statement (6 parameters each; well under both backends' parameter limits):
+/// a batch goes in the largest of these that fit, so only a few statement texts exist and each
+/// stays prepared in the connection's cache (a text per batch size would be prepared afresh at
+/// every group commit).
+const STATEMENT_ROWS: [usize; 5] = [256, 64, 16, 4, 1];
+
+/// `frames` cut into [`STATEMENT_ROWS`]-sized pieces.
+fn pieces(frames: &[LoggedFrame]) -> Vec<&[LoggedFrame]> {
+    let mut out = Vec::new();
+    let mut rest = frames;
+    while !rest.is_empty() {
+        let n = STATEMENT_ROWS.iter().copied().find(|&n| n <= rest.len()).unwrap_or(1);
+        let (piece, tail) = rest.split_at(n);
+        out.push(piece);
+        rest = tail;
+    }
+    out
+}
 
 /// Inserts the frames inside `tx`; returns, per frame, whether it was new (`false`: the same camera,
 /// time and frame number were logged before — a re-send, or a repeat earlier in `frames`).
 pub async fn append(tx: &mut sqlx::Transaction<'_, sqlx::Any>, frames: &[LoggedFrame], received_us: i64) -> Result<Vec<bool>, StorageError> {
     let mut inserted = std::collections::HashSet::new();
-    for chunk in frames.chunks(ROWS_PER_STATEMENT) {
+    for chunk in pieces(frames) {
         let mut sql = String::from("INSERT INTO ingest_frames (site_id, camera_id, frame, t_us, received_us, line) VALUES ");
         for k in 0..chunk.len() {
             let b = k * 6;
