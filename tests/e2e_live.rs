@@ -29,7 +29,7 @@ const EPOCH: f64 = 1_765_000_000.0;
 fn scenario() -> &'static PathBuf {
     static S: OnceLock<PathBuf> = OnceLock::new();
     S.get_or_init(|| {
-        let dir = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join("e2e-live-seed1");
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("e2e-live-seed1");
         generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
         dir
     })

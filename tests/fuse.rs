@@ -21,7 +21,7 @@ fn sitetwin() -> Command {
 }
 
 fn dir(name: &str) -> PathBuf {
-    std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join(name)
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name)
 }
 
 /// Small scenario, seed 2, calibrated once.

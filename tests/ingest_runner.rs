@@ -32,7 +32,7 @@ struct Scenario {
 fn scenario() -> &'static Scenario {
     static S: OnceLock<Scenario> = OnceLock::new();
     S.get_or_init(|| {
-        let dir = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join("ingest-runner-seed2");
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("ingest-runner-seed2");
         let mut cfg = SynthConfig::for_scale(Scale::Small);
         cfg.seed = 2;
         generate(&cfg, &dir, true).expect("generate");
@@ -264,5 +264,34 @@ async fn a_camera_that_restarts_its_frame_count_keeps_being_fused() {
         .flat_map(|o| &o.sources)
         .filter(|r| &r.camera_id == cam)
         .count();
-    assert!(late_sources > 0, "camera 0 still contributes after its restart");
+    let mut per_camera = std::collections::BTreeMap::new();
+    for r in steps.iter().filter(|st| st.t > half_t + 2.0).flat_map(|st| st.objects.iter()).flat_map(|o| &o.sources) {
+        *per_camera.entry(r.camera.clone()).or_insert(0) += 1;
+    }
+    assert!(late_sources > 0, "camera 0 ({cam}) still contributes after its restart: {per_camera:?}, {} steps after", steps.iter().filter(|st| st.t > half_t).count());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_long_pause_in_the_input_skips_the_ticks_in_between() {
+    let s = scenario();
+    // Half way the cameras go quiet for ten minutes, then carry on (frame numbers too).
+    let half_t = s.frames[s.frames.len() / 2].1.t.unwrap();
+    let frames: Vec<_> = s
+        .frames
+        .iter()
+        .map(|(c, f, l)| {
+            let mut f = f.clone();
+            if f.t.unwrap() >= half_t {
+                f.t = Some(f.t.unwrap() + 600.0);
+                f.frame += 6000;
+            }
+            (c.clone(), f, l.clone())
+        })
+        .collect();
+    let steps = run(source(s), &frames, RunnerConfig::default()).await;
+    let in_gap = steps.iter().filter(|st| st.t > half_t + 5.5 && st.t < half_t + 599.0).count();
+    assert_eq!(in_gap, 0, "no steps for the ticks of the pause beyond the fill limit");
+    let first_after = steps.iter().find(|st| st.t >= half_t + 600.0).expect("steps resume after the pause");
+    assert!(!first_after.objects.is_empty() || steps.iter().any(|st| st.t > half_t + 601.0 && !st.objects.is_empty()));
+    assert!(steps.len() < 300, "{} steps for 20 s of frames and a 5 s fill", steps.len());
 }

@@ -15,7 +15,7 @@ use sitetwin_registration::search::KdTree;
 use sitetwin_tracking::camera::CamerasFile;
 
 fn target_dir(name: &str) -> PathBuf {
-    let base = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
+    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     base.join(name)
 }
 

@@ -40,7 +40,7 @@ fn run(args: &[&str], paths: &[(&str, &std::path::Path)]) {
 }
 
 fn pipeline(data: &std::path::Path, tag: &str, extra: &[&str]) -> Value {
-    let d = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join(format!("wildtrack-fuse-{tag}"));
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("wildtrack-fuse-{tag}"));
     let _ = std::fs::remove_dir_all(&d);
     let mut args = vec!["wildtrack"];
     args.extend_from_slice(extra);

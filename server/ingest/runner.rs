@@ -421,15 +421,11 @@ impl Runner {
         if slot.retired {
             return Ok(());
         }
-        if let Some(newest) = slot.newest_frame
-            && f.frame.frame <= newest
-        {
-            if t <= slot.last_t + RESTART_GAP_S {
-                // Already fused: a frame both replayed from the log and still queued live.
-                return Ok(());
-            }
-            tracing::info!(site = %self.site_id, camera = %slot.name, frame = f.frame.frame, "camera restarted its frame count; its tracker starts afresh");
-            let _ = pipeline.reset_camera(index);
+        if slot.newest_frame.is_some_and(|newest| f.frame.frame <= newest) && t <= slot.last_t + RESTART_GAP_S {
+            // Already fused: a frame both replayed from the log and still queued live. (A frame
+            // count that went back with time going on is a camera restart: the pipeline handles it
+            // in time order.)
+            return Ok(());
         }
         slot.newest_frame = Some(f.frame.frame);
         slot.last_t = slot.last_t.max(t);

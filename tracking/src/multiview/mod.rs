@@ -88,7 +88,16 @@ struct CameraStage {
     setup: CameraSetup,
     tracker: Tracker,
     last_frame: Option<u64>,
+    last_t: f64,
 }
+
+/// A camera whose frame number goes back while its time moves on past its newest frame by more than
+/// this restarted (an older frame sent again keeps its old time).
+const RESTART_AFTER_S: f64 = 1e-3;
+
+/// With a fixed cadence, ticks are emitted at most this long after the newest input; a longer pause
+/// skips the ticks in between (nothing would be present at them but fading predictions).
+const MAX_TICK_FILL_S: f64 = 5.0;
 
 /// Largest frame-number gap filled with empty frames (a camera that was off for longer simply
 /// restarts its tracks' clock).
@@ -105,6 +114,7 @@ pub struct SitePipeline {
     cadence: Cadence,
     pending_t: Option<f64>,
     next_tick: Option<i64>,
+    last_input_t: Option<f64>,
     stats: PipelineStats,
     tracker: TrackerConfig,
     fps: f64,
@@ -170,7 +180,7 @@ impl SitePipeline {
         }
         let stages = cameras
             .into_iter()
-            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None }))
+            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None, last_t: f64::NEG_INFINITY }))
             .collect::<Result<Vec<_>>>()?;
         Ok(SitePipeline {
             cameras: stages,
@@ -182,6 +192,7 @@ impl SitePipeline {
             cadence: config.cadence,
             pending_t: None,
             next_tick: None,
+            last_input_t: None,
             stats: PipelineStats::default(),
             tracker: config.tracker,
             fps: config.fps,
@@ -192,7 +203,7 @@ impl SitePipeline {
     pub fn add_camera(&mut self, setup: CameraSetup) -> Result<usize> {
         self.check_ground(&setup)?;
         let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
-        self.cameras.push(CameraStage { setup, tracker, last_frame: None });
+        self.cameras.push(CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY });
         Ok(self.cameras.len() - 1)
     }
 
@@ -204,7 +215,7 @@ impl SitePipeline {
         }
         self.check_ground(&setup)?;
         let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
-        let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None });
+        let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY });
         let ended: Vec<u64> = old.tracker.tracks().map(|k| k.id()).collect();
         self.fusion.tracks_ended(index, &ended);
         Ok(())
@@ -312,13 +323,23 @@ impl SitePipeline {
                     // Ticks are k·s for integer k, not a running sum: on an epoch clock (t ≈ 1.7e9 s)
                     // adding s a thousand times drifts by tens of microseconds.
                     let mut k = self.next_tick.unwrap_or_else(|| (t / s).ceil() as i64);
+                    // After a pause in the input (cameras off for the night) the clock jumps: ticks
+                    // are emitted while objects could still be coasting, not for every tick of the gap.
+                    let fill_until = self.last_input_t.map_or(f64::INFINITY, |last| last + MAX_TICK_FILL_S);
                     while (k as f64) * s < t {
+                        if (k as f64) * s > fill_until {
+                            k = (t / s).ceil() as i64;
+                            break;
+                        }
                         steps.push(self.step(k as f64 * s));
                         k += 1;
                     }
                     self.next_tick = Some(k);
                 }
             }
+        }
+        if !late {
+            self.last_input_t = Some(self.last_input_t.map_or(t, |l| l.max(t)));
         }
         let observations = self.observe(&frame)?;
         self.stats.frames += 1;
@@ -332,17 +353,24 @@ impl SitePipeline {
 
     /// Runs the camera's tracker on the frame and back-projects its confirmed, updated tracks.
     fn observe(&mut self, frame: &CameraFrame) -> Result<Vec<Observation>> {
-        let stage = &mut self.cameras[frame.camera];
-        if let Some(last) = stage.last_frame {
-            if frame.frame <= last {
+        let stage = &self.cameras[frame.camera];
+        if stage.last_frame.is_some_and(|last| frame.frame <= last) {
+            if frame.t <= stage.last_t + RESTART_AFTER_S {
                 // A repeated or older frame of this camera: its tracker cannot go back in time.
                 return Ok(Vec::new());
             }
+            // The frame count went back while time went on: the camera restarted. Decided here,
+            // in time order, so frames it sent before the restart are still fused by the old tracker.
+            self.reset_camera(frame.camera)?;
+        }
+        let stage = &mut self.cameras[frame.camera];
+        if let Some(last) = stage.last_frame {
             for _ in 0..(frame.frame - last - 1).min(MAX_GAP_FRAMES) {
                 stage.tracker.update(&[], None)?;
             }
         }
         stage.last_frame = Some(frame.frame);
+        stage.last_t = stage.last_t.max(frame.t);
         stage.tracker.update(&frame.detections, None)?;
         let now = stage.tracker.frame();
         let mut out = Vec::new();
