@@ -88,9 +88,11 @@ impl SiteMaps {
             created_us: now_micros(),
         };
         maps::insert_version(&self.db, &row).await?;
+        // The version is current once stored: tell the live pipeline before the build reads as
+        // done, so whoever sees `succeeded` also sees the notice.
+        self.changes.map_changed(&site.id);
         maps::set_build_state(&self.db, build_id, "succeeded", None, Some(version)).await?;
         tracing::info!(site = %site.id, version, points = built.points, seconds = started.elapsed().as_secs_f64(), "map version built");
-        self.changes.map_changed(&site.id);
         Ok(())
     }
 }
