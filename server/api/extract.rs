@@ -59,3 +59,10 @@ impl<T: DeserializeOwned + Send, S: Send + Sync> FromRequestParts<S> for ApiPath
             .map_err(|r: PathRejection| ApiError::bad_request(format!("bad path: {}", r.body_text())))
     }
 }
+
+/// A websocket handshake, or a 400 saying the endpoint is a websocket (for a plain HTTP request).
+pub fn websocket(
+    upgrade: Result<axum::extract::ws::WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Result<axum::extract::ws::WebSocketUpgrade, ApiError> {
+    upgrade.map_err(|e| ApiError::bad_request(format!("this endpoint is a websocket: connect with a websocket client ({})", e.body_text())))
+}

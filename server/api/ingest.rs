@@ -19,7 +19,7 @@ use super::AppState;
 use super::auth::{Authorized, Ingest, Viewer};
 use super::cameras::require_camera;
 use super::error::{ApiError, Problem};
-use super::extract::{ApiPath, ApiQuery};
+use super::extract::{ApiPath, ApiQuery, websocket};
 use super::sites::require_site;
 use crate::ingest::lines::{self, LineError};
 use crate::ingest::{RunnerStatus, Submitted};
@@ -103,7 +103,7 @@ async fn ingest_socket(
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let camera = require_camera(&state, &cid).await?;
-    let upgrade = upgrade.map_err(|e| ApiError::bad_request(format!("this endpoint is a websocket: connect with a websocket client ({})", e.body_text())))?;
+    let upgrade = websocket(upgrade)?;
     Ok(upgrade.max_message_size(MAX_MESSAGE_BYTES).on_upgrade(move |socket| ingest_session(socket, state, camera.site_id, camera.id, camera.name)))
 }
 

@@ -13,7 +13,7 @@ use utoipa_axum::routes;
 use super::AppState;
 use super::auth::{Authorized, Viewer};
 use super::error::{ApiError, Problem};
-use super::extract::{ApiPath, ApiQuery};
+use super::extract::{ApiPath, ApiQuery, websocket};
 use super::sites::require_site;
 use crate::live::{Filter, session};
 
@@ -53,7 +53,7 @@ async fn live(
 ) -> Result<Response, ApiError> {
     let filter = Filter::parse(params.class.as_deref(), params.bbox.as_deref()).map_err(ApiError::bad_request)?;
     require_site(&state, &site_id).await?;
-    let upgrade = upgrade.map_err(|e| ApiError::bad_request(format!("this endpoint is a websocket: connect with a websocket client ({})", e.body_text())))?;
+    let upgrade = websocket(upgrade)?;
     let hub = state.live.clone();
     // Clients only ever send pongs and closes: refuse anything large rather than buffer it.
     let upgrade = upgrade.max_message_size(CLIENT_MESSAGE_LIMIT).max_frame_size(CLIENT_MESSAGE_LIMIT);

@@ -19,7 +19,7 @@ use utoipa_axum::routes;
 use super::AppState;
 use super::auth::{Authorized, Ingest, Viewer};
 use super::error::{ApiError, Problem};
-use super::extract::{ApiJson, ApiPath};
+use super::extract::{ApiJson, ApiPath, websocket};
 use super::sites::require_site;
 use crate::jobs::registration_work::crs_from_text;
 use crate::jobs::registrations::{CancelOutcome, Event};
@@ -369,7 +369,7 @@ async fn registration_events(
     ApiPath(rid): ApiPath<String>,
     ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
-    let ws = ws.map_err(|e| ApiError::bad_request(format!("this endpoint is a websocket ({}); connect with a websocket client", e.body_text())))?;
+    let ws = websocket(ws)?;
     require_job(&state, &rid).await?;
     Ok(ws.on_upgrade(move |socket| stream_events(state, rid, socket)))
 }
