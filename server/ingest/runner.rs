@@ -159,9 +159,12 @@ struct Slot {
     name: String,
     revision: i64,
     retired: bool,
-    /// Newest frame number and time passed to the pipeline.
-    newest_frame: Option<u64>,
-    last_t: f64,
+}
+
+impl Slot {
+    fn new(c: &LiveCamera) -> Slot {
+        Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false }
+    }
 }
 
 /// Frames kept while the frame rate is unknown, at most.
@@ -170,9 +173,6 @@ const FPS_PROBE_FRAMES: usize = 2_000;
 const REPLAY_PAGE: usize = 2_000;
 /// A replayed object within this distance of a stored one of its class is that object.
 const ADOPT_GATE_M: f64 = 1.0;
-/// A camera whose frame number goes back while its time moves on past its newest frame by more than
-/// this restarted (an older frame sent again keeps its old time).
-const RESTART_GAP_S: f64 = 1e-3;
 
 struct Runner {
     site_id: String,
@@ -274,7 +274,7 @@ impl Runner {
                 self.map = map;
                 self.slots = cameras
                     .iter()
-                    .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY })
+                    .map(Slot::new)
                     .collect();
                 self.start_when_ready(&cameras)?;
             }
@@ -314,7 +314,7 @@ impl Runner {
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups
             .iter()
-            .map(|c| Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY })
+            .map(Slot::new)
             .collect();
         match SitePipeline::new(setups.into_iter().map(|c| c.setup).collect(), Some(map.surface.clone()), config) {
             Ok(p) => Some(p),
@@ -417,18 +417,9 @@ impl Runner {
         let Some(pipeline) = self.pipeline.as_mut() else {
             return Ok(());
         };
-        let slot = &mut self.slots[index];
-        if slot.retired {
+        if self.slots[index].retired {
             return Ok(());
         }
-        if slot.newest_frame.is_some_and(|newest| f.frame.frame <= newest) && t <= slot.last_t + RESTART_GAP_S {
-            // Already fused: a frame both replayed from the log and still queued live. (A frame
-            // count that went back with time going on is a camera restart: the pipeline handles it
-            // in time order.)
-            return Ok(());
-        }
-        slot.newest_frame = Some(f.frame.frame);
-        slot.last_t = slot.last_t.max(t);
         let steps = match pipeline.push(CameraFrame { camera: index, frame: f.frame.frame, t, detections: f.frame.detections }) {
             Ok(s) => s,
             Err(e) => {
@@ -533,7 +524,7 @@ fn sync_cameras(pipeline: &mut SitePipeline, slots: &mut Vec<Slot>, cameras: &[L
         if !slots.iter().any(|s| s.id == c.id)
             && let Ok(_) = pipeline.add_camera(c.setup.clone())
         {
-            slots.push(Slot { id: c.id.clone(), name: c.setup.name.clone(), revision: c.revision, retired: false, newest_frame: None, last_t: f64::NEG_INFINITY });
+            slots.push(Slot::new(c));
             tracing::info!(site = %site_id, camera = %c.setup.name, "camera joined the pipeline");
         }
     }

@@ -82,6 +82,8 @@ pub struct PipelineStats {
     pub degraded: u64,
     /// Confirmed tracks whose foot point could not be placed (ray left the map, no fallback).
     pub unplaced: u64,
+    /// Frames dropped as repeats of frames already taken (same camera, no newer number or time).
+    pub duplicates: u64,
 }
 
 struct CameraStage {
@@ -89,6 +91,8 @@ struct CameraStage {
     tracker: Tracker,
     last_frame: Option<u64>,
     last_t: f64,
+    /// Newest frame number and time taken into the re-ordering window.
+    pushed: Option<(u64, f64)>,
 }
 
 /// A camera whose frame number goes back while its time moves on past its newest frame by more than
@@ -180,7 +184,7 @@ impl SitePipeline {
         }
         let stages = cameras
             .into_iter()
-            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None, last_t: f64::NEG_INFINITY }))
+            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None }))
             .collect::<Result<Vec<_>>>()?;
         Ok(SitePipeline {
             cameras: stages,
@@ -203,7 +207,7 @@ impl SitePipeline {
     pub fn add_camera(&mut self, setup: CameraSetup) -> Result<usize> {
         self.check_ground(&setup)?;
         let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
-        self.cameras.push(CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY });
+        self.cameras.push(CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None });
         Ok(self.cameras.len() - 1)
     }
 
@@ -215,7 +219,7 @@ impl SitePipeline {
         }
         self.check_ground(&setup)?;
         let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
-        let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY });
+        let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None });
         let ended: Vec<u64> = old.tracker.tracks().map(|k| k.id()).collect();
         self.fusion.tracks_ended(index, &ended);
         Ok(())
@@ -266,9 +270,22 @@ impl SitePipeline {
         if frame.camera >= self.cameras.len() {
             return Err(TrackingError::Input(format!("frame for camera index {} of {}", frame.camera, self.cameras.len())));
         }
-        let Some(released) = self.buffer.push(frame.t, frame) else {
+        let stage = &mut self.cameras[frame.camera];
+        if let Some((newest, t)) = stage.pushed
+            && frame.frame <= newest
+            && frame.t <= t + RESTART_AFTER_S
+        {
+            // Sent twice (a client re-sending, or a frame both replayed and queued live): kept out
+            // of the window, where it would only count as late.
+            self.stats.duplicates += 1;
+            return Ok(Vec::new());
+        }
+        let (camera, number, t) = (frame.camera, frame.frame, frame.t);
+        let Some(released) = self.buffer.push(t, frame) else {
             return Err(TrackingError::Input("frame timestamp is not a finite number".into()));
         };
+        let stage = &mut self.cameras[camera];
+        stage.pushed = Some((number, stage.pushed.map_or(t, |(_, newest)| newest.max(t))));
         let mut steps = Vec::new();
         for r in released {
             if r.late {
