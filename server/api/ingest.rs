@@ -26,6 +26,8 @@ use crate::ingest::{RunnerStatus, Submitted};
 
 /// Largest NDJSON batch accepted by `POST …/detections`.
 const MAX_BATCH_BYTES: usize = 32 << 20;
+/// Batches up to this size are parsed on the request's task; larger ones on the blocking pool.
+const PARSE_INLINE_BYTES: usize = 64 << 10;
 /// Largest websocket message.
 const MAX_MESSAGE_BYTES: usize = 4 << 20;
 
@@ -78,10 +80,20 @@ async fn post_detections(
         }
     })?;
     let camera = require_camera(&state, &cid).await?;
-    let text = std::str::from_utf8(&body).map_err(|e| ApiError::bad_request(format!("the body is not UTF-8 text: {e}")))?;
-    let frames = lines::parse_batch(text, &camera.name).map_err(|e| ApiError::unprocessable(format!("{e}; nothing of this batch was stored")))?;
+    // A large batch is megabytes of JSON: parsed off the executor.
+    let frames = if body.len() > PARSE_INLINE_BYTES {
+        let name = camera.name.clone();
+        tokio::task::spawn_blocking(move || parse_body(&body, &name)).await.map_err(ApiError::internal)??
+    } else {
+        parse_body(&body, &camera.name)?
+    };
     let submitted = state.ingest.submit(&camera.site_id, &camera.id, frames).await.map_err(ApiError::unavailable)?;
     Ok(axum::Json(ack(&state, &camera.site_id, submitted)))
+}
+
+fn parse_body(body: &[u8], camera: &str) -> Result<Vec<crate::ingest::ParsedFrame>, ApiError> {
+    let text = std::str::from_utf8(body).map_err(|e| ApiError::bad_request(format!("the body is not UTF-8 text: {e}")))?;
+    lines::parse_batch(text, camera).map_err(|e| ApiError::unprocessable(format!("{e}; nothing of this batch was stored")))
 }
 
 fn ack(state: &AppState, site_id: &str, s: Submitted) -> IngestAck {
