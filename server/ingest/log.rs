@@ -59,6 +59,7 @@ impl LogWriter {
 }
 
 async fn write_loop(db: Db, mut rx: mpsc::Receiver<Append>) {
+    let mut last_stamp = 0;
     while let Some(first) = rx.recv().await {
         let mut rows = first.frames.len();
         let mut batch = vec![first];
@@ -71,7 +72,12 @@ async fn write_loop(db: Db, mut rx: mpsc::Receiver<Append>) {
                 Err(_) => break,
             }
         }
-        let outcome = commit_with_retry(&db, &batch).await;
+        // One stamp per batch, kept across its retries and distinct from every other batch's: a
+        // commit whose answer was lost (the connection dropped after COMMIT) is recognised on the
+        // retry as this batch's own rows, not as duplicates sent earlier.
+        let stamp = now_micros().max(last_stamp + 1);
+        last_stamp = stamp;
+        let outcome = commit_with_retry(&db, &batch, stamp).await;
         match outcome {
             Ok(flags) => {
                 for (a, f) in batch.into_iter().zip(flags) {
@@ -87,13 +93,15 @@ async fn write_loop(db: Db, mut rx: mpsc::Receiver<Append>) {
     }
 }
 
-async fn commit_with_retry(db: &Db, batch: &[Append]) -> Result<Vec<Vec<bool>>, String> {
+async fn commit_with_retry(db: &Db, batch: &[Append], stamp: i64) -> Result<Vec<Vec<bool>>, String> {
     let started = Instant::now();
     let mut pause = Duration::from_millis(50);
+    let mut retry = false;
     loop {
-        match commit(db, batch).await {
+        match commit(db, batch, stamp, retry).await {
             Ok(flags) => return Ok(flags),
             Err(e) if started.elapsed() < RETRY_FOR => {
+                retry = true;
                 tracing::warn!(error = %e, "ingest log write failed; retrying");
                 tokio::time::sleep(pause).await;
                 pause = (pause * 2).min(Duration::from_secs(2));
@@ -106,13 +114,13 @@ async fn commit_with_retry(db: &Db, batch: &[Append]) -> Result<Vec<Vec<bool>>, 
     }
 }
 
-async fn commit(db: &Db, batch: &[Append]) -> Result<Vec<Vec<bool>>, crate::storage::StorageError> {
+async fn commit(db: &Db, batch: &[Append], stamp: i64, retry: bool) -> Result<Vec<Vec<bool>>, crate::storage::StorageError> {
     // Every caller's frames in one multi-row statement (per 500 rows), not one statement per
     // caller: a websocket camera sends one frame per message, and on PostgreSQL a round trip per
     // frame capped the log at about a thousand frames/s.
     let frames: Vec<LoggedFrame> = batch.iter().flat_map(|a| a.frames.iter().cloned()).collect();
     let mut tx = db.pool().begin().await?;
-    let all = ingest::append(&mut tx, &frames, now_micros()).await?;
+    let all = ingest::append(&mut tx, &frames, stamp, retry).await?;
     tx.commit().await?;
     let mut all = all.into_iter();
     Ok(batch.iter().map(|a| all.by_ref().take(a.frames.len()).collect()).collect())

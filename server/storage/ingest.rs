@@ -53,8 +53,17 @@ fn pieces(frames: &[LoggedFrame]) -> Vec<&[LoggedFrame]> {
 
 /// Inserts the frames inside `tx`; returns, per frame, whether it was new (`false`: the same camera,
 /// time and frame number were logged before — a re-send, or a repeat earlier in `frames`).
-pub async fn append(tx: &mut sqlx::Transaction<'_, sqlx::Any>, frames: &[LoggedFrame], received_us: i64) -> Result<Vec<bool>, StorageError> {
+/// `received_us` stamps this batch alone; with `retry`, rows already carrying that stamp are the
+/// batch's own from an attempt whose commit succeeded unseen, and count as new.
+pub async fn append(tx: &mut sqlx::Transaction<'_, sqlx::Any>, frames: &[LoggedFrame], received_us: i64, retry: bool) -> Result<Vec<bool>, StorageError> {
     let mut inserted = std::collections::HashSet::new();
+    if retry {
+        // Rare (only after a failed commit), so a scan without an index on the stamp is fine.
+        let rows = sqlx::query("SELECT camera_id, t_us, frame FROM ingest_frames WHERE received_us = $1").bind(received_us).fetch_all(&mut **tx).await?;
+        for row in rows {
+            inserted.insert((row.try_get::<String, _>(0)?, row.try_get::<i64, _>(1)?, row.try_get::<i64, _>(2)?));
+        }
+    }
     for chunk in pieces(frames) {
         let mut sql = String::from("INSERT INTO ingest_frames (site_id, camera_id, frame, t_us, received_us, line) VALUES ");
         for k in 0..chunk.len() {
