@@ -105,6 +105,7 @@ pub fn app(state: AppState) -> Router {
     let openapi = Arc::new(openapi);
     router
         .route("/", axum::routing::get(web::index))
+        .route("/web/{*path}", axum::routing::get(web::file))
         .route(
             "/api/v1/openapi.json",
             axum::routing::get(move || {
