@@ -238,7 +238,6 @@ async fn refusals(app: &TestApp) {
     expect(app, &uri, json!({"source": a}), 422, "target").await;
     expect(app, &uri, json!({"source": "cld_nope", "target": b}), 404, "cld_nope").await;
     expect(app, &uri, json!({"source": a, "target": far}), 422, "another site").await;
-    expect(app, &uri, json!({"source": a, "target": geo}), 422, "no CRS").await;
     expect(app, &uri, json!({"source": a, "target": b, "voxel": -1}), 422, "voxel").await;
     expect(app, &uri, json!({"source": a, "target": b, "voxel": 1e9}), 422, "voxel").await;
     expect(app, &uri, json!({"source": a, "target": b, "voxel": "fine"}), 422, "voxel").await;
@@ -342,6 +341,33 @@ async fn site_frame_jobs(app: &TestApp) {
     assert_eq!(matrix(&src_cloud["placement"]["transform"]), t_site, "composed with the target's identity placement");
     let (_, tgt_cloud) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds/{target}"))).await;
     assert_eq!(tgt_cloud["placement"]["via"], "crs");
+
+    // A scan in its scanner's own coordinates (no CRS) onto the georeferenced cloud, started from an
+    // approximate placement (2° and half a metre off): the job maps scanner coordinates into the
+    // site frame, and the scan is placed by that alone.
+    let target_site = frame.from_crs(&utm, &original.points.iter().map(to_utm).collect::<Vec<_>>()).unwrap();
+    let scanner = nalgebra::Isometry3::new(nalgebra::Vector3::new(120.0, -35.0, 2.0), nalgebra::Vector3::z() * 40f64.to_radians());
+    let scan: Vec<Point3<f64>> = target_site.iter().map(|p| scanner * p).collect();
+    let scan_path = app.dir.path().join("scan_local.las");
+    sitetwin_registration::io::write_las(&scan_path, &sitetwin_registration::PointCloud::from_points(scan), None, false).unwrap();
+    let scan_id = app.upload(&site, "?kind=tls&name=scan_local", &scan_path).await;
+    let nudge = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.4, -0.3, 0.1), nalgebra::Vector3::z() * 2f64.to_radians());
+    let init = (nudge * scanner.inverse()).to_homogeneous();
+    let init_rows: Vec<Vec<f64>> = (0..4).map(|r| (0..4).map(|c| init[(r, c)]).collect()).collect();
+    let body = json!({"source": scan_id, "target": target, "init": init_rows, "prior": {"rot_deg": 10, "trans_m": 3}});
+    let (st, v) = app.json(json_request("POST", &uri, body)).await;
+    assert_eq!(st, 202, "a plain scan onto a georeferenced cloud is accepted: {v}");
+    let done = wait_finished(app, v["id"].as_str().unwrap()).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["result"]["frame"], "file-to-site");
+    let (_, placed) = app.json(request("GET", &format!("/api/v1/sites/{site}/clouds/{scan_id}"))).await;
+    assert_eq!(placed["placement"]["via"], "registration");
+    assert_eq!(placed["placement"]["by_crs"], false, "scanner coordinates go into the site frame by the transform alone");
+    let placement = matrix(&placed["placement"]["transform"]);
+    for q in target_site.iter().step_by(target_site.len() / 7) {
+        let got = Point3::from_homogeneous(placement * (scanner * q).to_homogeneous()).unwrap();
+        assert!((got - q).norm() < 0.05, "scanner point placed at {got}, truth {q}");
+    }
 
     // A georef job: cameras of an SfM reconstruction (scale 0.5, 30° yaw, offset) with their GPS.
     let sim = nalgebra::Similarity3::new(nalgebra::Vector3::new(3.0, -2.0, 1.0), nalgebra::Vector3::z() * 30f64.to_radians(), 2.0);

@@ -4,8 +4,9 @@
 //! as `sitetwin register`); a `georef` job places an SfM-frame cloud in the site frame from its
 //! cameras' GPS positions (as `sitetwin georef`). Everything that can be refused is refused before
 //! the job is stored, so a queued job only fails on what cannot be known in advance (the geometry).
-//! Georeferenced clouds are aligned in the site frame; the job's transform then maps site-frame
-//! source into site-frame target.
+//! Georeferenced clouds are aligned in the site frame, clouds without a CRS in their own
+//! coordinates; the job's transform maps the one into the other (a scan in scanner coordinates
+//! onto the georeferenced UAV map is placed in the site frame by it).
 
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -72,8 +73,10 @@ pub struct CreateRegistration {
     /// Prior bounds (default unbounded).
     #[serde(default)]
     pub prior: Option<PriorJson>,
-    /// Initial transform source → target, 4×4 row-major (default identity), in the frame the job
-    /// aligns in: the site frame when the clouds are georeferenced, the files' own otherwise.
+    /// Initial transform source → target, 4×4 row-major (default identity), between the frames the
+    /// job aligns in: a georeferenced cloud's site-frame coordinates, a cloud without a CRS in its
+    /// own (so for a scan in scanner coordinates onto a georeferenced map: an approximate placement
+    /// of the scan in the site frame).
     #[serde(default)]
     pub init: Option<[[f64; 4]; 4]>,
     /// Thresholds (metres) for fitness and inlier RMSE (default 1, 2, 3 × voxel).
@@ -119,9 +122,10 @@ pub struct Registration {
     #[schema(value_type = Object)]
     pub params: serde_json::Value,
     /// When computed: the `sitetwin register --json` object (transform source → target, `status`,
-    /// `converged`, `fitness` and `inlier_rmse` per threshold, `stages`), `frame` (`site` or `file`)
-    /// and `placement` (the source's placement in the site frame, or null); for `georef`, the
-    /// similarity fit.
+    /// `converged`, `fitness` and `inlier_rmse` per threshold, `stages`), `frame` (`site`, `file`,
+    /// `file-to-site` or `site-to-file`: which coordinates the transform maps between) and
+    /// `placement` (the source's placement in the site frame, or null); for `georef`, the similarity
+    /// fit.
     #[schema(value_type = Option<Object>)]
     pub result: Option<serde_json::Value>,
 }
@@ -249,16 +253,13 @@ async fn create_registration(
     }
     let needs_origin = match (&target, kind) {
         (Some(t), _) => {
-            if source.crs.is_some() != t.crs.is_some() {
-                let (with, without) = if source.crs.is_some() { (&source, t) } else { (t, &source) };
-                return Err(bad(format!(
-                    "cloud `{}` is georeferenced but `{}` has no CRS, so they share no frame; upload it with ?crs=EPSG:n, or register two clouds that both lack a CRS",
-                    with.id, without.id
-                )));
-            }
+            // One georeferenced and one not (a laser scan in its scanner's coordinates against the
+            // georeferenced UAV map, the usual case): the job aligns the plain cloud's own
+            // coordinates with the other's site-frame ones. `init` (an approximate placement) and
+            // the prior bound the search; without them the global stage searches unconstrained.
             require_usable_crs(&source)?;
             require_usable_crs(t)?;
-            source.crs.is_some()
+            source.crs.is_some() || t.crs.is_some()
         }
         (None, _) => {
             if source.crs.is_some() {

@@ -135,8 +135,20 @@ fn register(spec: &WorkSpec, progress: Progress<'_>) -> Result<WorkOutcome, Work
         other => WorkError::BadInput(other.to_string()),
     })?;
     let mut json = crate::cli::register::to_json(&result, load_seconds);
-    json["frame"] = serde_json::Value::from(if spec.source_crs.is_some() { "site" } else { "file" });
+    json["frame"] = serde_json::Value::from(frame_name(spec.source_crs.is_some(), spec.target_crs.is_some()));
     Ok(WorkOutcome { converged: result.convergence.is_converged(), transform: rows(&result.transform), result: json })
+}
+
+/// Which coordinates a `cloud` job's transform maps between: `site` (both georeferenced, site frame
+/// to site frame), `file` (neither: the files' own), `file-to-site` (a plain source onto a
+/// georeferenced target) or `site-to-file`.
+fn frame_name(source_georeferenced: bool, target_georeferenced: bool) -> &'static str {
+    match (source_georeferenced, target_georeferenced) {
+        (true, true) => "site",
+        (false, false) => "file",
+        (false, true) => "file-to-site",
+        (true, false) => "site-to-file",
+    }
 }
 
 fn georef(spec: &WorkSpec, progress: Progress<'_>) -> Result<WorkOutcome, WorkError> {
