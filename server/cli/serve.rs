@@ -42,8 +42,9 @@ pub struct ServeArgs {
     /// How many registration jobs run at once.
     #[arg(long, env = "SITETWIN_REGISTRATION_WORKERS", default_value_t = 1)]
     pub registration_workers: usize,
-    /// Re-ordering window across cameras, seconds: frames later than this behind the newest are fused
-    /// as late (clock skew, network jitter).
+    /// Re-ordering window across cameras, seconds: the longest the pipeline waits for a camera that
+    /// lags the others (clock skew, network jitter) before fusing without it; its frames later than
+    /// that are late. A time is fused sooner once every camera still sending has passed it.
     #[arg(long, env = "SITETWIN_REORDER_WINDOW", default_value_t = 0.1)]
     pub reorder_window: f64,
     /// Fusion step of the live pipeline, seconds (0: a step at each distinct input timestamp).

@@ -85,7 +85,7 @@ impl Ingest {
             })
             .collect();
         let new = self.log.append(logged).await?;
-        let fresh: Vec<IncomingFrame> = frames
+        let mut fresh: Vec<IncomingFrame> = frames
             .into_iter()
             .zip(&new)
             .filter(|(_, n)| **n)
@@ -95,6 +95,9 @@ impl Ingest {
                 IncomingFrame { camera_id: camera_id.to_string(), frame: f.frame }
             })
             .collect();
+        // The pipeline takes a camera's frames as a time-ordered stream (it releases at the
+        // cameras' watermark); a batch written in another order is put in order here.
+        fresh.sort_by(|a, b| a.frame.t.unwrap_or_default().total_cmp(&b.frame.t.unwrap_or_default()));
         let submitted = Submitted { accepted: fresh.len(), duplicates: new.len() - fresh.len() };
         if !fresh.is_empty() {
             let runner = self.runner(site_id);

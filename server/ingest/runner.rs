@@ -310,6 +310,9 @@ impl Runner {
         let map = self.map.as_ref()?;
         let mut config = PipelineConfig::new(Method::Raymarch, fps);
         config.latency = self.config.reorder_window;
+        // One connection per camera keeps its frames in time order, and the log replays in time
+        // order: release at the slowest camera's watermark, the window only bounding the wait.
+        config.in_order_cameras = true;
         config.cadence = self.config.fusion_step.map_or(Cadence::PerTimestamp, Cadence::Fixed);
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups

@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
+use axum::extract::ws::Utf8Bytes;
 use tokio::sync::watch;
 
 use crate::twin::FusedStep;
@@ -25,12 +26,24 @@ pub struct LiveStep {
     pub step: Arc<FusedStep>,
     /// The step's JSON, serialised once by the first client that sends it unfiltered.
     json: OnceLock<String>,
+    /// The whole `step` message for a client that missed nothing, built once and shared by
+    /// reference count (200 clients of a 30 KB step would otherwise copy 6 MB per step).
+    message: OnceLock<Utf8Bytes>,
 }
 
 impl LiveStep {
+    fn new(seq: u64, step: Arc<FusedStep>) -> LiveStep {
+        LiveStep { seq, step, json: OnceLock::new(), message: OnceLock::new() }
+    }
+
     /// The step as a JSON object (cached: every unfiltered client sends the same text).
     pub fn json(&self) -> &str {
         self.json.get_or_init(|| serde_json::to_string(&*self.step).unwrap_or_else(|_| String::from("{}")))
+    }
+
+    /// The unfiltered `step` message with nothing skipped (cached; cloning it copies nothing).
+    pub fn step_message(&self) -> Utf8Bytes {
+        self.message.get_or_init(|| super::session::envelope("step", self.seq, 0, self.json()).into()).clone()
     }
 }
 
@@ -110,7 +123,7 @@ impl LiveHub {
         let mut old = None;
         channel.send_modify(|newest| {
             let seq = newest.as_ref().map_or(0, |s| s.seq) + 1;
-            old = newest.replace(Arc::new(LiveStep { seq, step, json: OnceLock::new() }));
+            old = newest.replace(Arc::new(LiveStep::new(seq, step)));
         });
         drop(old);
     }

@@ -65,7 +65,8 @@ pub async fn run(mut socket: WebSocket, hub: Arc<LiveHub>, site_id: String, filt
                     // A site closed and reopened restarts its sequence.
                     let skipped = if step.seq > last_seq { step.seq - last_seq - 1 } else { 0 };
                     last_seq = step.seq;
-                    if !send(&mut socket, limit, Message::Text(message("step", step.seq, skipped, &step, &filter).into())).await {
+                    let text = if skipped == 0 && filter.is_empty() { step.step_message() } else { message("step", step.seq, skipped, &step, &filter).into() };
+                    if !send(&mut socket, limit, Message::Text(text)).await {
                         break 'session End::ClientGone;
                     }
                 }
@@ -113,7 +114,7 @@ fn message(kind: &str, seq: u64, skipped: u64, step: &LiveStep, filter: &Filter)
 }
 
 /// `{"type":kind,"seq":n[,"skipped":k], <the fields of the JSON object body>}`.
-fn envelope(kind: &str, seq: u64, skipped: u64, body: &str) -> String {
+pub(super) fn envelope(kind: &str, seq: u64, skipped: u64, body: &str) -> String {
     let fields = body.strip_prefix('{').unwrap_or("}");
     let mut out = String::with_capacity(body.len() + 48);
     let _ = write!(out, r#"{{"type":"{kind}","seq":{seq}"#);
@@ -139,5 +140,14 @@ mod tests {
         assert_eq!(v, serde_json::json!({"type": "step", "seq": 7, "skipped": 2, "site_id": "site_a", "t": 2.5, "map_version": 3, "objects": []}));
         let v: serde_json::Value = serde_json::from_str(&envelope("snapshot", 0, 0, "{}")).unwrap();
         assert_eq!(v, serde_json::json!({"type": "snapshot", "seq": 0}));
+    }
+
+    #[test]
+    fn the_shared_step_message_is_what_an_unfiltered_client_would_build() {
+        let hub = LiveHub::default();
+        let mut rx = hub.subscribe("site_a");
+        hub.publish(Arc::new(FusedStep { site_id: "site_a".into(), t: 2.5, map_version: Some(3), objects: vec![] }));
+        let step = rx.borrow_and_update().clone().unwrap();
+        assert_eq!(step.step_message().as_str(), message("step", step.seq, 0, &step, &Filter::default()));
     }
 }

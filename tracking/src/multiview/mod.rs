@@ -115,6 +115,7 @@ pub struct SitePipeline {
     backproject: BackprojectConfig,
     fusion: Fusion,
     buffer: ReorderBuffer<CameraFrame>,
+    in_order_cameras: bool,
     cadence: Cadence,
     pending_t: Option<f64>,
     next_tick: Option<i64>,
@@ -139,6 +140,11 @@ pub struct PipelineConfig {
     pub fusion: FusionConfig,
     /// Re-ordering window, seconds of timestamps. Default in [`PipelineConfig::new`]: 0.2.
     pub latency: f64,
+    /// Each camera's frames arrive in time order (one stream per camera, as a live server gets
+    /// them): frames are released at the slowest active camera's watermark instead of a whole
+    /// window behind the newest (see [`crate::fusion::sync`]). Off by default: a file read in any
+    /// order needs the window.
+    pub in_order_cameras: bool,
     /// Output cadence.
     pub cadence: Cadence,
 }
@@ -153,6 +159,7 @@ impl PipelineConfig {
             backproject: BackprojectConfig::default(),
             fusion: FusionConfig::default().for_frame_period(1.0 / fps),
             latency: 0.2,
+            in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
         }
     }
@@ -193,6 +200,7 @@ impl SitePipeline {
             backproject: config.backproject,
             fusion: Fusion::new(config.fusion)?,
             buffer: ReorderBuffer::new(config.latency),
+            in_order_cameras: config.in_order_cameras,
             cadence: config.cadence,
             pending_t: None,
             next_tick: None,
@@ -281,7 +289,8 @@ impl SitePipeline {
             return Ok(Vec::new());
         }
         let (camera, number, t) = (frame.camera, frame.frame, frame.t);
-        let Some(released) = self.buffer.push(t, frame) else {
+        let pushed = if self.in_order_cameras { self.buffer.push_from(camera, t, frame) } else { self.buffer.push(t, frame) };
+        let Some(released) = pushed else {
             return Err(TrackingError::Input("frame timestamp is not a finite number".into()));
         };
         let stage = &mut self.cameras[camera];
