@@ -1,0 +1,129 @@
+//! The map as a 2.5D surface for ray casting: the highest point in each cell of an x, y grid built
+//! from the drawn level.
+//!
+//! A camera's field of view is where its image rays meet the site, and the scale bar needs the depth
+//! of whatever is at the screen centre; both are ray/surface intersections that must be answered in
+//! a frame, for rays that cross the whole site. Marching a ray over a few hundred cells of a height
+//! grid does that in microseconds, where the point index (picking.js) would visit millions of points.
+//! The highest point wins because that is what a ray from above hits first (walls, roofs, machines).
+//! Small holes (cells between sparse points) are filled from their neighbours so rays do not slip
+//! through a coarse level; larger gaps stay empty and let rays pass.
+
+const MAX_CELLS_PER_AXIS = 512;
+const FILL_PASSES = 2;
+const STRIDE = 4;
+
+export class HeightGrid {
+  /** From a level's records viewed as a Float32Array (`count` records) and the level's voxel side. */
+  constructor(positions, count, voxel = 0) {
+    let min = [Infinity, Infinity], max = [-Infinity, -Infinity], zMin = Infinity, zMax = -Infinity;
+    for (let i = 0; i < count; i++) {
+      const o = i * STRIDE;
+      for (let k = 0; k < 2; k++) {
+        if (positions[o + k] < min[k]) min[k] = positions[o + k];
+        if (positions[o + k] > max[k]) max[k] = positions[o + k];
+      }
+      if (positions[o + 2] < zMin) zMin = positions[o + 2];
+      if (positions[o + 2] > zMax) zMax = positions[o + 2];
+    }
+    if (count === 0) {
+      min = [0, 0];
+      max = [1, 1];
+      zMin = zMax = 0;
+    }
+    const extent = Math.max(max[0] - min[0], max[1] - min[1], 1e-3);
+    this.cell = Math.max(extent / MAX_CELLS_PER_AXIS, voxel, 1e-3);
+    this.min = min;
+    this.zMin = zMin;
+    this.zMax = zMax;
+    this.nx = Math.max(1, Math.ceil((max[0] - min[0]) / this.cell) + 1);
+    this.ny = Math.max(1, Math.ceil((max[1] - min[1]) / this.cell) + 1);
+    let h = new Float32Array(this.nx * this.ny).fill(NaN);
+    for (let i = 0; i < count; i++) {
+      const o = i * STRIDE;
+      const c = this.cellAt(positions[o], positions[o + 1]);
+      if (!(h[c] >= positions[o + 2])) h[c] = positions[o + 2];
+    }
+    for (let pass = 0; pass < FILL_PASSES; pass++) h = this.fillHoles(h);
+    this.heights = h;
+  }
+
+  cellAt(x, y) {
+    const ix = Math.min(this.nx - 1, Math.max(0, Math.floor((x - this.min[0]) / this.cell)));
+    const iy = Math.min(this.ny - 1, Math.max(0, Math.floor((y - this.min[1]) / this.cell)));
+    return iy * this.nx + ix;
+  }
+
+  /** An empty cell with at least 3 filled neighbours takes their mean (a hole inside a surface,
+   *  not the edge of the site). */
+  fillHoles(h) {
+    const out = h.slice();
+    for (let iy = 0; iy < this.ny; iy++) {
+      for (let ix = 0; ix < this.nx; ix++) {
+        const c = iy * this.nx + ix;
+        if (!Number.isNaN(h[c])) continue;
+        let sum = 0, n = 0;
+        for (let dy = -1; dy <= 1; dy++) {
+          for (let dx = -1; dx <= 1; dx++) {
+            const x = ix + dx, y = iy + dy;
+            if (x < 0 || y < 0 || x >= this.nx || y >= this.ny) continue;
+            const v = h[y * this.nx + x];
+            if (!Number.isNaN(v)) {
+              sum += v;
+              n++;
+            }
+          }
+        }
+        if (n >= 3) out[c] = sum / n;
+      }
+    }
+    return out;
+  }
+
+  /** Surface height at (x, y), NaN outside the grid or in a gap. */
+  heightAt(x, y) {
+    const fx = (x - this.min[0]) / this.cell, fy = (y - this.min[1]) / this.cell;
+    if (fx < 0 || fy < 0 || fx >= this.nx || fy >= this.ny) return NaN;
+    return this.heights[Math.floor(fy) * this.nx + Math.floor(fx)];
+  }
+
+  /** The first `t` ≤ `maxT` where the ray `origin + t·dir` (unit `dir`) goes from above the surface
+   *  to at or below it, refined by bisection; null when it never does. A ray that starts below the
+   *  surface (a camera under a roof edge) counts only once it has come out above it. */
+  intersect(origin, dir, maxT) {
+    const step = this.cell * 0.5;
+    // Skip straight to where the ray is within the grid's height range.
+    let t = 0, end = maxT;
+    if (Math.abs(dir[2]) > 1e-9) {
+      const tTop = (this.zMax - origin[2]) / dir[2], tBottom = (this.zMin - origin[2]) / dir[2];
+      t = Math.max(0, Math.min(tTop, tBottom));
+      end = Math.min(maxT, Math.max(tTop, tBottom));
+    } else if (origin[2] > this.zMax || origin[2] < this.zMin) {
+      return null;
+    }
+    const below = (s) => {
+      const h = this.heightAt(origin[0] + dir[0] * s, origin[1] + dir[1] * s);
+      return Number.isNaN(h) ? null : origin[2] + dir[2] * s <= h;
+    };
+    // Outside the grid and in gaps is free space, so a ray entering from the side can hit a wall.
+    let wasAbove = below(t) !== true;
+    let prev = t;
+    for (let s = t + step; s <= end + step; s += step) {
+      const sNow = Math.min(s, end);
+      const b = below(sNow);
+      if (b === true && wasAbove) {
+        let lo = prev, hi = sNow;
+        for (let i = 0; i < 20; i++) {
+          const mid = (lo + hi) / 2;
+          if (below(mid) === true) hi = mid;
+          else lo = mid;
+        }
+        return hi;
+      }
+      if (b !== true) wasAbove = true;
+      prev = sNow;
+      if (sNow >= end) break;
+    }
+    return null;
+  }
+}
