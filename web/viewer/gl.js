@@ -55,6 +55,58 @@ export function createVertexArray(gl, buffer, stride, attributes) {
   return vao;
 }
 
+/** A vertex buffer holding `data` with its vertex array (see `createVertexArray`): what every layer
+ *  uploads and draws. Free it with `deleteMesh`. */
+export function createMesh(gl, data, stride, attributes) {
+  const buffer = createBuffer(gl, data);
+  return { buffer, vao: createVertexArray(gl, buffer, stride, attributes) };
+}
+
+/** Frees a mesh from `createMesh` (or nothing for null); returns null to clear the holder. */
+export function deleteMesh(gl, mesh) {
+  if (mesh) {
+    gl.deleteBuffer(mesh.buffer);
+    gl.deleteVertexArray(mesh.vao);
+  }
+  return null;
+}
+
+/** The life cycle the single-mesh layers share: a program, one mesh rebuilt from the layer's
+ *  CPU-side data whenever it changes, and a rebuild of both after a context restore. A subclass
+ *  implements `vertexData()` → `{data, stride, attributes}` or null (nothing to draw), and calls
+ *  `this.restore(gl)` at the end of its constructor once its own fields exist. */
+export class MeshLayer {
+  constructor(vertex, fragment, label) {
+    this.shaders = { vertex, fragment, label };
+    this.mesh = null;
+  }
+
+  /** (Re)creates the GL objects, after construction or a context restore. */
+  restore(gl) {
+    this.gl = gl;
+    this.program = createProgram(gl, this.shaders.vertex, this.shaders.fragment, this.shaders.label);
+    this.mesh = null;
+    if (this.program) this.upload();
+  }
+
+  upload() {
+    this.release();
+    if (!this.program || this.gl.isContextLost()) return;
+    const v = this.vertexData();
+    if (v) this.mesh = createMesh(this.gl, v.data, v.stride, v.attributes);
+  }
+
+  release() {
+    this.mesh = deleteMesh(this.gl, this.mesh);
+  }
+
+  dispose() {
+    this.release();
+    if (this.program) this.gl.deleteProgram(this.program.program);
+    this.program = null;
+  }
+}
+
 /** A new ARRAY_BUFFER holding `data` (a typed array or ArrayBuffer). */
 export function createBuffer(gl, data, usage = gl.STATIC_DRAW) {
   const buffer = gl.createBuffer();

@@ -9,49 +9,33 @@
 //! Small holes (cells between sparse points) are filled from their neighbours so rays do not slip
 //! through a coarse level; larger gaps stay empty and let rays pass.
 
+import { FLOATS_PER_RECORD as STRIDE, recordBounds } from './points.js';
+
 const MAX_CELLS_PER_AXIS = 512;
 const FILL_PASSES = 2;
-const STRIDE = 4;
 
 export class HeightGrid {
   /** From a level's records viewed as a Float32Array (`count` records) and the level's voxel side. */
   constructor(positions, count, voxel = 0) {
-    let min = [Infinity, Infinity], max = [-Infinity, -Infinity], zMin = Infinity, zMax = -Infinity;
-    for (let i = 0; i < count; i++) {
-      const o = i * STRIDE;
-      for (let k = 0; k < 2; k++) {
-        if (positions[o + k] < min[k]) min[k] = positions[o + k];
-        if (positions[o + k] > max[k]) max[k] = positions[o + k];
-      }
-      if (positions[o + 2] < zMin) zMin = positions[o + 2];
-      if (positions[o + 2] > zMax) zMax = positions[o + 2];
-    }
-    if (count === 0) {
-      min = [0, 0];
-      max = [1, 1];
-      zMin = zMax = 0;
-    }
-    const extent = Math.max(max[0] - min[0], max[1] - min[1], 1e-3);
+    const { min, max } = recordBounds(positions, count);
+    const [x0, y0, z0] = min, [x1, y1, z1] = max;
+    const extent = Math.max(x1 - x0, y1 - y0, 1e-3);
     this.cell = Math.max(extent / MAX_CELLS_PER_AXIS, voxel, 1e-3);
-    this.min = min;
-    this.zMin = zMin;
-    this.zMax = zMax;
-    this.nx = Math.max(1, Math.ceil((max[0] - min[0]) / this.cell) + 1);
-    this.ny = Math.max(1, Math.ceil((max[1] - min[1]) / this.cell) + 1);
-    let h = new Float32Array(this.nx * this.ny).fill(NaN);
-    for (let i = 0; i < count; i++) {
-      const o = i * STRIDE;
-      const c = this.cellAt(positions[o], positions[o + 1]);
-      if (!(h[c] >= positions[o + 2])) h[c] = positions[o + 2];
+    this.min = [x0, y0];
+    this.zMin = z0;
+    this.zMax = z1;
+    const nx = (this.nx = Math.max(1, Math.ceil((x1 - x0) / this.cell) + 1));
+    const ny = (this.ny = Math.max(1, Math.ceil((y1 - y0) / this.cell) + 1));
+    const s = 1 / this.cell;
+    let h = new Float32Array(nx * ny).fill(-Infinity);
+    for (let o = 0, end = count * STRIDE; o < end; o += STRIDE) {
+      const ix = Math.min(nx - 1, ((positions[o] - x0) * s) | 0), iy = Math.min(ny - 1, ((positions[o + 1] - y0) * s) | 0);
+      const c = iy * nx + ix, z = positions[o + 2];
+      if (z > h[c]) h[c] = z;
     }
+    for (let c = 0; c < h.length; c++) if (h[c] === -Infinity) h[c] = NaN;
     for (let pass = 0; pass < FILL_PASSES; pass++) h = this.fillHoles(h);
     this.heights = h;
-  }
-
-  cellAt(x, y) {
-    const ix = Math.min(this.nx - 1, Math.max(0, Math.floor((x - this.min[0]) / this.cell)));
-    const iy = Math.min(this.ny - 1, Math.max(0, Math.floor((y - this.min[1]) / this.cell)));
-    return iy * this.nx + ix;
   }
 
   /** An empty cell with at least 3 filled neighbours takes their mean (a hole inside a surface,

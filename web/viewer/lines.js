@@ -6,7 +6,7 @@
 //! drawn without the depth test, after the points: they are annotations that must stay visible over
 //! a dense cloud (an ellipse on the ground would otherwise fight with the ground points).
 
-import { createBuffer, createProgram, createVertexArray } from './gl.js';
+import { createMesh, createProgram, deleteMesh } from './gl.js';
 
 const FLOATS_PER_VERTEX = 7; // x, y, z, r, g, b, a
 
@@ -89,10 +89,7 @@ export class OverlayLayer {
   }
 
   release() {
-    for (const part of Object.values(this.parts)) {
-      this.gl.deleteBuffer(part.buffer);
-      this.gl.deleteVertexArray(part.vao);
-    }
+    for (const part of Object.values(this.parts)) deleteMesh(this.gl, part);
     this.parts = {};
   }
 
@@ -102,12 +99,11 @@ export class OverlayLayer {
     if (!this.program || gl.isContextLost()) return;
     for (const [name, data] of Object.entries(this.geometry)) {
       if (data.length === 0) continue;
-      const buffer = createBuffer(gl, data);
-      const vao = createVertexArray(gl, buffer, FLOATS_PER_VERTEX * 4, [
+      const mesh = createMesh(gl, data, FLOATS_PER_VERTEX * 4, [
         { location: 0, size: 3, type: gl.FLOAT, offset: 0 },
         { location: 1, size: 4, type: gl.FLOAT, offset: 12 },
       ]);
-      this.parts[name] = { buffer, vao, count: data.length / FLOATS_PER_VERTEX };
+      this.parts[name] = { ...mesh, count: data.length / FLOATS_PER_VERTEX };
     }
   }
 

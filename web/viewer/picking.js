@@ -9,39 +9,34 @@
 //! closest to the ray, so a click lands on the surface seen rather than on a point behind it.
 
 import { rayBoxRange, vec3 } from './math.js';
+import { FLOATS_PER_RECORD as STRIDE, recordBounds } from './points.js';
 
 const POINTS_PER_CELL = 16;
 const MAX_CELLS_PER_AXIS = 2048;
-const STRIDE = 4; // floats per 16-byte record: x, y, z, packed colour/source
 
 export class PointIndex {
   /** `positions`: the level's records viewed as a Float32Array; `count` records. */
   constructor(positions, count) {
     this.positions = positions;
     this.count = count;
-    let min = [Infinity, Infinity, Infinity], max = [-Infinity, -Infinity, -Infinity];
-    for (let i = 0; i < count; i++) {
-      const o = i * STRIDE;
-      for (let k = 0; k < 3; k++) {
-        const v = positions[o + k];
-        if (v < min[k]) min[k] = v;
-        if (v > max[k]) max[k] = v;
-      }
-    }
-    if (count === 0) min = max = [0, 0, 0];
+    const { min, max } = recordBounds(positions, count);
+    const [x0, y0] = min, [x1, y1] = max;
     this.min = min;
     this.max = max;
-    const area = Math.max((max[0] - min[0]) * (max[1] - min[1]), 1e-6);
+    const area = Math.max((x1 - x0) * (y1 - y0), 1e-6);
     const cell = Math.max(Math.sqrt((area * POINTS_PER_CELL) / Math.max(count, 1)), 1e-3);
-    this.nx = Math.min(MAX_CELLS_PER_AXIS, Math.max(1, Math.ceil((max[0] - min[0]) / cell) || 1));
-    this.ny = Math.min(MAX_CELLS_PER_AXIS, Math.max(1, Math.ceil((max[1] - min[1]) / cell) || 1));
-    this.cellX = Math.max((max[0] - min[0]) / this.nx, 1e-6);
-    this.cellY = Math.max((max[1] - min[1]) / this.ny, 1e-6);
-    const cells = this.nx * this.ny;
+    this.nx = Math.min(MAX_CELLS_PER_AXIS, Math.max(1, Math.ceil((x1 - x0) / cell) || 1));
+    this.ny = Math.min(MAX_CELLS_PER_AXIS, Math.max(1, Math.ceil((y1 - y0) / cell) || 1));
+    this.cellX = Math.max((x1 - x0) / this.nx, 1e-6);
+    this.cellY = Math.max((y1 - y0) / this.ny, 1e-6);
+    const nx = this.nx, ny = this.ny, sx = 1 / this.cellX, sy = 1 / this.cellY, cells = nx * ny;
     const cellOf = new Uint32Array(count);
     const start = new Uint32Array(cells + 1);
     for (let i = 0; i < count; i++) {
-      const c = this.cellIndex(positions[i * STRIDE], positions[i * STRIDE + 1]);
+      let ix = ((positions[i * STRIDE] - x0) * sx) | 0, iy = ((positions[i * STRIDE + 1] - y0) * sy) | 0;
+      if (ix >= nx) ix = nx - 1;
+      if (iy >= ny) iy = ny - 1;
+      const c = iy * nx + ix;
       cellOf[i] = c;
       start[c + 1]++;
     }
@@ -53,12 +48,6 @@ export class PointIndex {
     this.order = order;
     this.stamp = new Uint32Array(cells);
     this.query = 0;
-  }
-
-  cellIndex(x, y) {
-    const ix = Math.min(this.nx - 1, Math.max(0, Math.floor((x - this.min[0]) / this.cellX)));
-    const iy = Math.min(this.ny - 1, Math.max(0, Math.floor((y - this.min[1]) / this.cellY)));
-    return iy * this.nx + ix;
   }
 
   /** The point nearest the ray `origin + t·dir` within `tolerancePx` pixels, where one pixel at view

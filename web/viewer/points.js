@@ -10,9 +10,11 @@
 //! (a ramp over the map's z range), `source` (one colour per source cloud, UAV in greens, TLS in
 //! magentas/oranges, so the two kinds are told apart at a glance).
 
-import { createBuffer, createProgram, createVertexArray, parseColor } from './gl.js';
+import { MeshLayer, parseColor } from './gl.js';
 
 export const RECORD_BYTES = 16;
+/** Floats per record in a Float32Array over the records: x, y, z and the packed colour/source. */
+export const FLOATS_PER_RECORD = RECORD_BYTES / 4;
 const MAX_SOURCE_COLORS = 16;
 const COLOR_MODES = { rgb: 0, height: 1, source: 2 };
 const SOURCE_PALETTES = {
@@ -65,6 +67,22 @@ void main() {
   o_color = vec4(v_color, 1.0);
 }`;
 
+/** The bounding box `{min, max}` of `count` records viewed as a Float32Array (zeros for none). */
+export function recordBounds(positions, count) {
+  // Plain locals in the hot loop: this runs over millions of points.
+  let x0 = Infinity, y0 = Infinity, z0 = Infinity, x1 = -Infinity, y1 = -Infinity, z1 = -Infinity;
+  for (let o = 0, end = count * FLOATS_PER_RECORD; o < end; o += FLOATS_PER_RECORD) {
+    const x = positions[o], y = positions[o + 1], z = positions[o + 2];
+    if (x < x0) x0 = x;
+    if (x > x1) x1 = x;
+    if (y < y0) y0 = y;
+    if (y > y1) y1 = y;
+    if (z < z0) z0 = z;
+    if (z > z1) z1 = z;
+  }
+  return count === 0 ? { min: [0, 0, 0], max: [0, 0, 0] } : { min: [x0, y0, z0], max: [x1, y1, z1] };
+}
+
 /** The CSS colour of source `index` of kind `kind`: the kind's palette, cycling through its shades
  *  by the index among sources of the same kind. */
 function sourceColors(sources) {
@@ -79,24 +97,15 @@ function sourceColors(sources) {
   return out;
 }
 
-export class PointLayer {
+export class PointLayer extends MeshLayer {
   constructor(gl) {
-    this.gl = gl;
+    super(VERTEX, FRAGMENT, 'points');
     this.mode = 'rgb';
     this.pointSize = 2;
     this.zRange = [0, 1];
     this.sourcePalette = sourceColors([]);
     this.level = null; // {level, count, bytes: ArrayBuffer, positions: Float32Array (stride 4)}
     this.restore(gl);
-  }
-
-  /** (Re)creates GL objects, after construction or a context restore. */
-  restore(gl) {
-    this.gl = gl;
-    this.program = createProgram(gl, VERTEX, FRAGMENT, 'points');
-    this.buffer = null;
-    this.vao = null;
-    if (this.level && this.program) this.upload();
   }
 
   /** Describes the map the levels belong to: its z range and source list (the index's `sources`). */
@@ -121,24 +130,18 @@ export class PointLayer {
     this.release();
   }
 
-  release() {
+  vertexData() {
     const gl = this.gl;
-    if (this.buffer) gl.deleteBuffer(this.buffer);
-    if (this.vao) gl.deleteVertexArray(this.vao);
-    this.buffer = null;
-    this.vao = null;
-  }
-
-  upload() {
-    const gl = this.gl;
-    this.release();
-    if (!this.program || gl.isContextLost()) return;
-    this.buffer = createBuffer(gl, this.level.bytes);
-    this.vao = createVertexArray(gl, this.buffer, RECORD_BYTES, [
-      { location: 0, size: 3, type: gl.FLOAT, offset: 0 },
-      { location: 1, size: 3, type: gl.UNSIGNED_BYTE, normalized: true, offset: 12 },
-      { location: 2, size: 1, type: gl.UNSIGNED_BYTE, normalized: false, offset: 15 },
-    ]);
+    if (!this.level) return null;
+    return {
+      data: this.level.bytes,
+      stride: RECORD_BYTES,
+      attributes: [
+        { location: 0, size: 3, type: gl.FLOAT, offset: 0 },
+        { location: 1, size: 3, type: gl.UNSIGNED_BYTE, normalized: true, offset: 12 },
+        { location: 2, size: 1, type: gl.UNSIGNED_BYTE, normalized: false, offset: 15 },
+      ],
+    };
   }
 
   setColorMode(mode) {
@@ -147,7 +150,7 @@ export class PointLayer {
   }
 
   draw(frame) {
-    if (!this.level || !this.vao || !this.program) return;
+    if (!this.level || !this.mesh || !this.program) return;
     const gl = this.gl;
     const { program, uniforms: u } = this.program;
     gl.useProgram(program);
@@ -158,15 +161,13 @@ export class PointLayer {
     gl.uniform1i(u.u_mode, COLOR_MODES[this.mode]);
     gl.uniform2f(u.u_zRange, this.zRange[0], this.zRange[1]);
     gl.uniform3fv(u.u_sourceColors, this.sourcePalette);
-    gl.bindVertexArray(this.vao);
+    gl.bindVertexArray(this.mesh.vao);
     gl.drawArrays(gl.POINTS, 0, this.level.count);
     gl.bindVertexArray(null);
   }
 
   dispose() {
-    this.release();
-    if (this.program) this.gl.deleteProgram(this.program.program);
-    this.program = null;
+    super.dispose();
     this.level = null;
   }
 }

@@ -5,7 +5,7 @@
 //! Shapes: `disc` (filled), `ring` (hollow, for predicted/degraded objects), `diamond` (user
 //! markers). Every shape gets a dark rim so it reads on bright and dark points alike.
 
-import { createBuffer, createProgram, createVertexArray } from './gl.js';
+import { MeshLayer } from './gl.js';
 
 export const SHAPES = { disc: 0, ring: 1, diamond: 2 };
 const FLOATS_PER_SPRITE = 9; // x, y, z, r, g, b, a, size (CSS px), shape
@@ -42,18 +42,11 @@ void main() {
   o_color = mix(v_color, vec4(0.08, 0.09, 0.1, 1.0), rim * 0.85);
 }`;
 
-export class SpriteLayer {
+export class SpriteLayer extends MeshLayer {
   constructor(gl) {
+    super(VERTEX, FRAGMENT, 'sprites');
     this.data = new Float32Array(0);
     this.restore(gl);
-  }
-
-  restore(gl) {
-    this.gl = gl;
-    this.program = createProgram(gl, VERTEX, FRAGMENT, 'sprites');
-    this.buffer = null;
-    this.vao = null;
-    if (this.program) this.upload();
   }
 
   /** Replaces the sprites: `[{position, color: [r, g, b, a], size, shape}]`. */
@@ -66,43 +59,31 @@ export class SpriteLayer {
     this.upload();
   }
 
-  release() {
-    if (this.buffer) this.gl.deleteBuffer(this.buffer);
-    if (this.vao) this.gl.deleteVertexArray(this.vao);
-    this.buffer = null;
-    this.vao = null;
-  }
-
-  upload() {
+  vertexData() {
     const gl = this.gl;
-    this.release();
-    if (!this.program || gl.isContextLost() || this.data.length === 0) return;
-    this.buffer = createBuffer(gl, this.data);
-    const stride = FLOATS_PER_SPRITE * 4;
-    this.vao = createVertexArray(gl, this.buffer, stride, [
-      { location: 0, size: 3, type: gl.FLOAT, offset: 0 },
-      { location: 1, size: 4, type: gl.FLOAT, offset: 12 },
-      { location: 2, size: 1, type: gl.FLOAT, offset: 28 },
-      { location: 3, size: 1, type: gl.FLOAT, offset: 32 },
-    ]);
+    if (this.data.length === 0) return null;
+    return {
+      data: this.data,
+      stride: FLOATS_PER_SPRITE * 4,
+      attributes: [
+        { location: 0, size: 3, type: gl.FLOAT, offset: 0 },
+        { location: 1, size: 4, type: gl.FLOAT, offset: 12 },
+        { location: 2, size: 1, type: gl.FLOAT, offset: 28 },
+        { location: 3, size: 1, type: gl.FLOAT, offset: 32 },
+      ],
+    };
   }
 
   draw(frame) {
-    if (!this.vao || !this.program) return;
+    if (!this.mesh || !this.program) return;
     const gl = this.gl;
     const { program, uniforms: u } = this.program;
     gl.useProgram(program);
     gl.uniformMatrix4fv(u.u_viewProj, false, frame.viewProj32);
     gl.uniform1f(u.u_dpr, frame.dpr);
     gl.uniform1f(u.u_maxSize, frame.maxPointSize);
-    gl.bindVertexArray(this.vao);
+    gl.bindVertexArray(this.mesh.vao);
     gl.drawArrays(gl.POINTS, 0, this.data.length / FLOATS_PER_SPRITE);
     gl.bindVertexArray(null);
-  }
-
-  dispose() {
-    this.release();
-    if (this.program) this.gl.deleteProgram(this.program.program);
-    this.program = null;
   }
 }

@@ -85,6 +85,7 @@ export class Viewer {
     canvas.addEventListener('webglcontextrestored', this.onRestored);
     this.resizeObserver = new ResizeObserver(() => this.requestRender());
     this.resizeObserver.observe(canvas);
+    this.watchPixelRatio();
     this.controls = new OrbitControls(canvas, this.view, {
       pickAt: (x, y) => this.pick(x, y)?.position ?? null,
       fallbackPoint: (x, y) => this.surfacePoint(x, y),
@@ -360,7 +361,7 @@ export class Viewer {
 
   click(clientX, clientY) {
     if (this.tool === 'navigate') {
-      const camera = this.cameraSet.hitTest(this.toCanvas(clientX, clientY), (p) => this.project(p));
+      const camera = this.cameraSet.hitTest(this.toCanvas(clientX, clientY), this.projector());
       if (camera) this.emit('cameraclick', { camera: camera.source });
       return;
     }
@@ -407,7 +408,7 @@ export class Viewer {
   }
 
   hover(clientX, clientY) {
-    const camera = clientX === null || clientX === undefined ? null : this.cameraSet.hitTest(this.toCanvas(clientX, clientY), (p) => this.project(p));
+    const camera = clientX === null || clientX === undefined ? null : this.cameraSet.hitTest(this.toCanvas(clientX, clientY), this.projector());
     const before = this.cameraSet.hovered;
     this.cameraSet.hovered = camera;
     if (camera) this.emit('camerahover', { camera: camera.source, clientX, clientY });
@@ -423,9 +424,16 @@ export class Viewer {
   /** Site point → `[x, y]` in CSS pixels from the canvas's top-left corner, or null when it is
    *  behind the eye. */
   project(point) {
+    return this.projector()(point);
+  }
+
+  /** `project` for many points under one view (the matrices computed once). */
+  projector() {
     const m = this.matrices();
-    const s = projectToScreen(m.viewProj, point, m.width, m.height);
-    return s ? [s[0], s[1]] : null;
+    return (point) => {
+      const s = projectToScreen(m.viewProj, point, m.width, m.height);
+      return s ? [s[0], s[1]] : null;
+    };
   }
 
   toCanvas(clientX, clientY) {
@@ -489,6 +497,21 @@ export class Viewer {
   }
 
   // ---- drawing ------------------------------------------------------------------------------
+
+  /** Redraws when devicePixelRatio changes (browser zoom, a window moved to another screen), which
+   *  a ResizeObserver does not always report when the CSS size stays the same. */
+  watchPixelRatio() {
+    if (this.disposed || typeof matchMedia !== 'function') return;
+    this.pixelRatioQuery = matchMedia(`(resolution: ${window.devicePixelRatio || 1}dppx)`);
+    this.pixelRatioQuery.addEventListener(
+      'change',
+      () => {
+        this.requestRender();
+        this.watchPixelRatio();
+      },
+      { once: true },
+    );
+  }
 
   requestRender() {
     if (this.frameRequested || this.disposed) return;
