@@ -17,6 +17,7 @@ export const RECORD_BYTES = 16;
 export const FLOATS_PER_RECORD = RECORD_BYTES / 4;
 const MAX_SOURCE_COLORS = 16;
 const COLOR_MODES = { rgb: 0, height: 1, source: 2 };
+export const COLOR_MODE_NAMES = Object.keys(COLOR_MODES);
 const SOURCE_PALETTES = {
   uav: ['#43a047', '#9ccc65', '#26a69a', '#c0ca33'],
   tls: ['#e040fb', '#ff7043', '#f06292', '#ffb300'],
@@ -144,8 +145,8 @@ export class PointLayer extends MeshLayer {
     };
   }
 
+  /** One of `COLOR_MODE_NAMES` (checked by the caller, which owns the error message). */
   setColorMode(mode) {
-    if (!(mode in COLOR_MODES)) throw new Error(`colour mode must be one of ${Object.keys(COLOR_MODES).join(', ')}, not ${mode}`);
     this.mode = mode;
   }
 

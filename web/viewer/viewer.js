@@ -14,7 +14,7 @@
 //!   copies it keeps. No WebGL2 at all is a message too, not an exception.
 
 import { mat4, metresPerPixel, niceLength, projectToScreen, unprojectRay, vec3, formatLength } from './math.js';
-import { PointLayer } from './points.js';
+import { COLOR_MODE_NAMES, PointLayer } from './points.js';
 import { GeometryBuilder, OverlayLayer } from './lines.js';
 import { SpriteLayer } from './sprites.js';
 import { ObjectMarkers, UserMarkers } from './markers.js';
@@ -136,7 +136,8 @@ export class Viewer {
 
   /** Loads the map described by `index` (the `/map/lod` answer) through `fetchLevel(level)` →
    *  Promise<ArrayBuffer>, coarse first, each level drawn as it arrives, levels over the point
-   *  budget skipped (the coarsest is always loaded). Frames the map if nothing was framed since
+   *  budget skipped (the coarsest is always loaded). A map already shown (an older version) stays
+   *  until the new one's first level arrives. Frames the map if nothing was framed since
    *  the viewer was made or the map cleared. Resolves `{levels, points, drawnLevel}` after the frame
    *  that shows the finest level, or `{cancelled: true}` when another load or `clearMap()` replaced
    *  it; rejects with a clear error for a bad index, a failed fetch or a malformed level. */
@@ -150,25 +151,23 @@ export class Viewer {
     const generation = ++this.mapGeneration;
     this.index = index;
     this.levelsLoaded = 0;
-    this.drawnLevel = -1;
-    this.clearHelpers();
     if (!this.gl) return { levels: 0, points: 0, drawnLevel: -1 };
-    this.points.clear();
+    // The previous map (an older version) stays on screen until this one's first level arrives.
     this.points.setMap(index);
     if (!this.framed) {
       this.framed = true;
       this.frameAll();
     }
     this.requestRender();
-    let loaded = 0;
+    let loaded = 0, drawn = -1;
     await Promise.all(
       chosen.map(async (l) => {
         const bytes = await fetchLevel(l.level);
         if (generation !== this.mapGeneration) return;
         loaded++;
-        if (l.level > this.drawnLevel) {
+        if (l.level > drawn) {
           this.points.setLevel(l.level, bytes);
-          this.drawnLevel = l.level;
+          this.drawnLevel = drawn = l.level;
           this.voxel = Number.isFinite(l.voxel_m) ? l.voxel_m : 0;
           this.clearHelpers();
           this.scheduleHelpers();
@@ -199,6 +198,7 @@ export class Viewer {
 
   /** `rgb` (the points' colour), `height` (a ramp over the map's z range) or `source` (UAV vs TLS). */
   setColorMode(mode) {
+    if (!COLOR_MODE_NAMES.includes(mode)) throw new Error(`colour mode must be one of ${COLOR_MODE_NAMES.join(', ')}, not ${mode}`);
     if (!this.gl) return;
     this.points.setColorMode(mode);
     this.requestRender();
