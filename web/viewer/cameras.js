@@ -9,7 +9,8 @@
 //! The field of view is the part of the site the camera sees: a grid of pixel rays across the image
 //! (undistorted with the camera's own lens model) is cast into the map's height grid; the hits form
 //! a mesh draped over the terrain, drawn translucent with its outline (the edges used by one cell
-//! only). Rays that miss (sky, off the map) leave their cells out, so the footprint ends where the
+//! only). A downward ray that runs off the map ends on the map's edge, so a view over the boundary
+//! ends along it; rays above the horizon leave their cells out, so the footprint ends where the
 //! camera stops seeing the site.
 
 import { cameraCentre, distanceToSegment2d, pixelRayDirection, pixelToSite, vec3 } from './math.js';
@@ -109,7 +110,7 @@ export class CameraSet {
         const u = -0.5 + (c.width * i) / FOV_COLUMNS, v = -0.5 + (c.height * j) / FOV_ROWS;
         const dir = pixelRayDirection(c.model, u, v);
         const t = grid.intersect(c.centre, dir, reach);
-        row.push(t === null ? null : vec3.add(c.centre, vec3.scale(dir, t)));
+        row.push(t === null ? grid.edgePoint(c.centre, dir, reach) : vec3.add(c.centre, vec3.scale(dir, t)));
       }
       hits.push(row);
     }

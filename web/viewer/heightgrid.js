@@ -10,9 +10,11 @@
 //! through a coarse level; larger gaps stay empty and let rays pass.
 
 import { FLOATS_PER_RECORD as STRIDE, recordBounds } from './points.js';
+import { rayBoxRange } from './math.js';
 
 const MAX_CELLS_PER_AXIS = 512;
 const FILL_PASSES = 2;
+const MAX_GAP_STEPS = 256;
 
 export class HeightGrid {
   /** From a level's records viewed as a Float32Array (`count` records) and the level's voxel side. */
@@ -72,42 +74,77 @@ export class HeightGrid {
   }
 
   /** The first `t` ≤ `maxT` where the ray `origin + t·dir` (unit `dir`) goes from above the surface
-   *  to at or below it, refined by bisection; null when it never does. A ray that starts below the
-   *  surface (a camera under a roof edge) counts only once it has come out above it. */
+   *  to at or below it, refined by bisection; null when it never does. Outside the grid is free
+   *  space, so a ray entering from the side can hit a wall; a gap inside the grid continues the
+   *  surface the ray last crossed, so a grazing ray cannot slip under the ground through a hole
+   *  between sparse points. A ray that starts below the surface (a camera under a roof edge)
+   *  counts only once it has come out above it. */
   intersect(origin, dir, maxT) {
     const step = this.cell * 0.5;
-    // Skip straight to where the ray is within the grid's height range.
+    // Skip straight to where the ray is within the grid's height range, padded by a step so the
+    // first sample is above a flat surface rather than on it.
     let t = 0, end = maxT;
     if (Math.abs(dir[2]) > 1e-9) {
       const tTop = (this.zMax - origin[2]) / dir[2], tBottom = (this.zMin - origin[2]) / dir[2];
-      t = Math.max(0, Math.min(tTop, tBottom));
-      end = Math.min(maxT, Math.max(tTop, tBottom));
+      t = Math.max(0, Math.min(tTop, tBottom) - step);
+      end = Math.min(maxT, Math.max(tTop, tBottom) + step);
     } else if (origin[2] > this.zMax || origin[2] < this.zMin) {
       return null;
     }
-    const below = (s) => {
-      const h = this.heightAt(origin[0] + dir[0] * s, origin[1] + dir[1] * s);
-      return Number.isNaN(h) ? null : origin[2] + dir[2] * s <= h;
+    let held = NaN; // the height of the last cell with points the ray crossed
+    const inside = (x, y) => x >= this.min[0] && y >= this.min[1] && x < this.min[0] + this.nx * this.cell && y < this.min[1] + this.ny * this.cell;
+    // true: at or below the surface; false: above it or in free space.
+    const below = (s, remember) => {
+      const x = origin[0] + dir[0] * s, y = origin[1] + dir[1] * s;
+      if (!inside(x, y)) return false;
+      let h = this.heightAt(x, y);
+      if (Number.isNaN(h)) h = held;
+      else if (remember) held = h;
+      return origin[2] + dir[2] * s <= h;
     };
-    // Outside the grid and in gaps is free space, so a ray entering from the side can hit a wall.
-    let wasAbove = below(t) !== true;
+    // Starting inside a gap (after the skip above), the surface to continue is the last one the
+    // ray crossed before it.
+    for (let k = 1; k <= MAX_GAP_STEPS && Number.isNaN(held) && t - k * step >= 0; k++) {
+      const x = origin[0] + dir[0] * (t - k * step), y = origin[1] + dir[1] * (t - k * step);
+      if (!inside(x, y)) break;
+      held = this.heightAt(x, y);
+    }
+    let wasAbove = !below(t, true);
     let prev = t;
     for (let s = t + step; s <= end + step; s += step) {
-      const sNow = Math.min(s, end);
-      const b = below(sNow);
-      if (b === true && wasAbove) {
-        let lo = prev, hi = sNow;
-        for (let i = 0; i < 20; i++) {
-          const mid = (lo + hi) / 2;
-          if (below(mid) === true) hi = mid;
-          else lo = mid;
+      const now = Math.min(s, end);
+      if (below(now, true)) {
+        if (wasAbove) {
+          let lo = prev, hi = now;
+          for (let i = 0; i < 20; i++) {
+            const mid = (lo + hi) / 2;
+            if (below(mid, false)) hi = mid;
+            else lo = mid;
+          }
+          return hi;
         }
-        return hi;
+      } else {
+        wasAbove = true;
       }
-      if (b !== true) wasAbove = true;
-      prev = sNow;
-      if (sNow >= end) break;
+      prev = now;
+      if (now >= end) break;
     }
     return null;
+  }
+
+  /** Where a downward ray that meets no surface leaves the map: the last point of the ray over the
+   *  grid, dropped onto the surface there (so a field of view that runs off the map ends along the
+   *  map's edge). Null for a ray that never crosses the grid or does not point down. */
+  edgePoint(origin, dir, maxT) {
+    if (!(dir[2] < 0)) return null;
+    const range = rayBoxRange(origin, dir, [this.min[0], this.min[1], -Infinity], [this.min[0] + this.nx * this.cell, this.min[1] + this.ny * this.cell, Infinity]);
+    if (!range) return null;
+    // Not past where the ray goes under the lowest point (it would have hit the surface before), and
+    // half a cell back from the edge so the point lands in the grid's last cell, not beside it.
+    const t = Math.min(range[1], maxT, (this.zMin - origin[2]) / dir[2]) - (0.5 * this.cell) / Math.max(Math.hypot(dir[0], dir[1]), 1e-9);
+    if (!(t > range[0])) return null;
+    const x = origin[0] + dir[0] * t, y = origin[1] + dir[1] * t;
+    const h = this.heightAt(x, y);
+    return [x, y, Number.isNaN(h) ? Math.max(this.zMin, Math.min(this.zMax, origin[2] + dir[2] * t)) : h];
   }
 }
