@@ -36,8 +36,9 @@ export class ObjectMarkers {
     this.trails = new Map(); // id -> [[x, y, z], …], oldest first
   }
 
-  /** Replaces the objects (FusedPosition-like records). Records without an id or a finite position
-   *  are left out rather than failing the whole update; the count left out is returned. */
+  /** Replaces the objects (FusedPosition-like records; an optional `label` string replaces the id
+   *  as the label text). Records without an id or a finite position are left out rather than
+   *  failing the whole update; the count left out is returned. */
   set(objects) {
     const list = Array.isArray(objects) ? objects : [];
     const items = [];
@@ -50,6 +51,7 @@ export class ObjectMarkers {
         covariance: o.covariance,
         predicted: o.predicted === true,
         degraded: o.degraded === true,
+        label: typeof o.label === 'string' && o.label ? o.label : String(o.id),
       });
     }
     const present = new Set(items.map((o) => o.id));
@@ -102,7 +104,7 @@ export class ObjectMarkers {
       labels.push({
         key: `object:${o.id}`,
         position: top,
-        text: flags.length ? `${o.id} (${flags.join(', ')})` : o.id,
+        text: flags.length ? `${o.label} (${flags.join(', ')})` : o.label,
         color,
         className: flagged ? 'st-label st-label-object st-label-flagged' : 'st-label st-label-object',
       });

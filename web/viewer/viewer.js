@@ -283,8 +283,9 @@ export class Viewer {
 
   // ---- live objects and markers -------------------------------------------------------------
 
-  /** Replaces the live objects (FusedPosition records). Records without an id or a finite position
-   *  are not drawn. Each id keeps a trail of its last 30 positions. */
+  /** Replaces the live objects (FusedPosition records; an optional `label` replaces the id as the
+   *  label text). Records without an id or a finite position are not drawn. Each id keeps a trail
+   *  of its last 30 positions. */
   setObjects(objects) {
     this.objectMarkers.set(objects);
     this.rebuildObjects();
