@@ -20,7 +20,20 @@ fn content_type(path: &str) -> &'static str {
     }
 }
 
+/// `SITETWIN_WEB_DIR`: serve the viewer from this directory instead of the embedded copy, so
+/// front-end work needs no rebuild (read once, at the first request).
+fn web_dir() -> Option<&'static std::path::Path> {
+    static DIR: std::sync::OnceLock<Option<std::path::PathBuf>> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| std::env::var_os("SITETWIN_WEB_DIR").map(std::path::PathBuf::from)).as_deref()
+}
+
 fn serve(path: &str) -> Response {
+    if let Some(dir) = web_dir() {
+        return match std::fs::read(dir.join(path)) {
+            Ok(bytes) => ([(header::CONTENT_TYPE, content_type(path)), (header::CACHE_CONTROL, "no-cache")], bytes).into_response(),
+            Err(_) => super::error::ApiError::not_found("no such file of the viewer").into_response(),
+        };
+    }
     match WEB_FILES.iter().find(|(p, _)| *p == path) {
         // no-cache: the browser revalidates, so a new server binary never runs with a stale module.
         Some((_, bytes)) => (

@@ -8,6 +8,7 @@
 // API can never disagree about the format.
 
 import { el, fromLocalInput, toLocalInput, utcText } from '../api.js';
+import { shortId } from './live.js';
 
 const MAX_GAP_S = 2;
 const DEFAULT_SPAN_S = 600;
@@ -112,7 +113,7 @@ export class HistoryPanel {
     const objects = await this.allObjects(0, Date.now() / 1000 + 86400);
     if (site !== this.site) return;
     this.$object.replaceChildren(el('option', { value: '' }, `all (${objects.length})`),
-      ...objects.map((o) => el('option', { value: o.id }, `${o.id} · ${o.class}`)));
+      ...objects.map((o) => el('option', { value: o.id }, `${shortId(o.id)} · ${o.class} · ${utcText(o.first_t).slice(11, 19)}–${utcText(o.last_t).slice(11, 19)}`)));
     if (objects.length === 0) {
       this.$time.textContent = 'nothing stored yet';
       return;
@@ -191,7 +192,7 @@ export class HistoryPanel {
     for (const track of this.tracks) {
       const at = positionAt(track, t);
       if (!at) continue;
-      shown.push({ ...at.point, id: track.id, class: track.class, position: at.position });
+      shown.push({ ...at.point, id: track.id, label: shortId(track.id), class: track.class, position: at.position });
     }
     this.state.history = { t, objects: shown.length };
     this.viewer.setObjects(shown);
@@ -228,7 +229,7 @@ export class HistoryPanel {
     if (this.state.mode === 'history') {
       this.state.mode = 'live';
       this.viewer.clearTrails();
-      this.viewer.setObjects(this.state.live?.lastStep?.objects || []);
+      this.viewer.setObjects((this.state.live?.lastStep?.objects || []).map((o) => ({ ...o, label: shortId(o.id) })));
     }
     this.$live.disabled = true;
   }

@@ -5,7 +5,8 @@
 
 import { el, utcText } from '../api.js';
 
-const GONE_KEEP_S = 60;
+const GONE_KEEP_S = 30;
+const GONE_ROWS = 8;
 const RETRY_MAX_MS = 10000;
 
 export class LivePanel {
@@ -86,7 +87,7 @@ export class LivePanel {
       entry.object = o;
       this.seen.set(o.id, entry);
     }
-    if (this.state.mode === 'live') this.viewer.setObjects(objects);
+    if (this.state.mode === 'live') this.viewer.setObjects(objects.map(labelled));
     const when = step.t ? `${utcText(step.t)} UTC` : 'no step yet';
     this.$status.textContent = `${objects.length} objects · ${when}` + (step.skipped ? ` · ${step.skipped} skipped` : '');
     this.renderList(step, objects);
@@ -101,20 +102,34 @@ export class LivePanel {
       const entry = this.seen.get(o.id);
       const ago = now - entry.lastT;
       const flags = [o.predicted && 'predicted', o.degraded && 'degraded'].filter(Boolean).join(', ');
-      rows.push(el('tr', { dataset: { objectId: o.id }, class: flags ? 'flag' : undefined, title: `${o.method}${flags ? ` (${flags})` : ''}` },
-        el('td', {}, o.id), el('td', {}, o.class), el('td', {}, sigma.toFixed(2)),
+      rows.push(el('tr', { dataset: { objectId: o.id }, class: flags ? 'flag' : undefined, title: `${o.id}: ${o.method}${flags ? ` (${flags})` : ''}` },
+        el('td', {}, shortId(o.id)), el('td', {}, o.class), el('td', {}, sigma.toFixed(2)),
         el('td', {}, ago < 0.05 ? 'now' : `${ago.toFixed(1)} s ago`),
         el('td', {}, o.sources.map((s) => s.camera).join(', ') || '—')));
     }
+    const gone = [];
     for (const [id, entry] of this.seen) {
       if (present.has(id)) continue;
-      if (now - entry.lastStepT > GONE_KEEP_S) {
-        this.seen.delete(id);
-        continue;
-      }
-      rows.push(el('tr', { dataset: { goneId: id }, class: 'muted' },
-        el('td', {}, id), el('td', {}, entry.class), el('td', {}, '—'), el('td', {}, `left ${utcText(entry.lastT).slice(11)}`), el('td', {}, '')));
+      if (now - entry.lastStepT > GONE_KEEP_S) this.seen.delete(id);
+      else gone.push([id, entry]);
+    }
+    gone.sort((a, b) => b[1].lastT - a[1].lastT);
+    for (const [id, entry] of gone.slice(0, GONE_ROWS)) {
+      rows.push(el('tr', { dataset: { goneId: id }, class: 'muted', title: id },
+        el('td', {}, shortId(id)), el('td', {}, entry.class), el('td', {}, '—'), el('td', {}, `left ${utcText(entry.lastT).slice(11)}`), el('td', {}, '')));
     }
     this.$list.replaceChildren(...rows);
   }
+}
+
+/**
+ * The id as the map labels and the list show it: server ids are long opaque strings (`obj_` and 16
+ * characters), and the last five tell a site's objects apart at a glance; the full id is the tooltip.
+ */
+export function shortId(id) {
+  return id.startsWith('obj_') && id.length > 9 ? `…${id.slice(-5)}` : id;
+}
+
+function labelled(o) {
+  return { ...o, label: shortId(o.id) };
 }
