@@ -2,11 +2,14 @@
 //! twin of the synthetic construction site (`sitetwin synth`, scale small, seed 1, generated once
 //! into the data directory), made through the same HTTP handlers a user's client reaches
 //! ([`seed`]: upload, registration jobs, camera calibration) and fed by its cameras' detections
-//! replayed in real time, in a loop ([`replay`]).
+//! replayed in real time, in a loop ([`replay`]; public so the browser tests feed their own site
+//! live the same way).
 
 pub(super) mod api;
-mod replay;
+pub mod replay;
 mod seed;
+
+pub use seed::DemoSite;
 
 use super::CliError;
 use super::serve::{StorageArgs, init_logging, runtime};
