@@ -23,7 +23,9 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 }
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("web");
+    // Read at run time: `env!` would bake in the checkout the build script was compiled in, and a
+    // target directory shared by several worktrees then embeds another worktree's `web/`.
+    let root = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR")).join("web");
     println!("cargo:rerun-if-changed=web");
     let mut files = Vec::new();
     walk(&root, &mut files);
