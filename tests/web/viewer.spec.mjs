@@ -16,7 +16,7 @@
 // line of stdout is JSON: {checks: [{name, ok, detail}], screenshots: [paths], figures: {...}};
 // the exit status is 0 only when every check that ran passed. A check whose input was not given
 // is not run and not listed.
-import { mkdirSync } from 'node:fs';
+import { mkdirSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { launchChromium, waitReady } from './browser.mjs';
 
@@ -164,7 +164,20 @@ async function press(page, selector) {
 async function shoot(page, name) {
   if (!cfg.screenshots) return;
   const path = join(cfg.screenshots, `${name}.png`);
-  await page.screenshot({ path });
+  try {
+    await page.screenshot({ path, timeout: 20_000 });
+  } catch (e) {
+    // A page redrawing a large map in software GL on every live step can starve the compositor;
+    // the canvas's own pixels still show what the viewer drew.
+    const png = await page.evaluate(() => document.getElementById('viewer-canvas').toDataURL('image/png')).catch(() => null);
+    const why = e.message.split('\n')[0];
+    if (!png) {
+      (figures.screenshotErrors ||= []).push(`${name}: ${why}`);
+      return;
+    }
+    writeFileSync(path, Buffer.from(png.slice(png.indexOf(',') + 1), 'base64'));
+    (figures.screenshotErrors ||= []).push(`${name}: ${why}; wrote the canvas alone instead`);
+  }
   screenshots.push(path);
 }
 
