@@ -10,12 +10,12 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use axum::body::Body;
 use axum::http::Request;
 use common::ws::{Client, connect, next_json, serve};
-use common::{Backend, TestApp, json_request, request, upload_request};
+use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
@@ -33,17 +33,6 @@ fn scenario() -> &'static PathBuf {
         generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
         dir
     })
-}
-
-async fn wait_for<T>(what: &str, patience: Duration, mut probe: impl AsyncFnMut() -> Option<T>) -> T {
-    let started = Instant::now();
-    loop {
-        if let Some(v) = probe().await {
-            return v;
-        }
-        assert!(started.elapsed() < patience, "{what}: not done after {patience:?}");
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
 }
 
 /// Reads a registration's events websocket to its close: (progress events seen, final state).

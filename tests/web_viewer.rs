@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use common::{Backend, TestApp, json_request, request, upload_request};
+use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
 
@@ -58,17 +58,6 @@ fn browser_tools() -> Result<(PathBuf, PathBuf), String> {
         return Err(format!("{} is missing (npm ci --prefix tests/web)", modules.display()));
     }
     Ok((node, chromium))
-}
-
-async fn wait_for<T>(what: &str, patience: Duration, mut probe: impl AsyncFnMut() -> Option<T>) -> T {
-    let started = Instant::now();
-    loop {
-        if let Some(v) = probe().await {
-            return v;
-        }
-        assert!(started.elapsed() < patience, "{what}: not done after {patience:?}");
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
 }
 
 /// Serves `state` on a loopback port; returns its URL.

@@ -220,6 +220,18 @@ pub fn shared_data() -> Option<PathBuf> {
     }
 }
 
+/// Polls `probe` every 200 ms until it gives a value; fails the test naming `what` after `patience`.
+pub async fn wait_for<T>(what: &str, patience: std::time::Duration, mut probe: impl AsyncFnMut() -> Option<T>) -> T {
+    let started = std::time::Instant::now();
+    loop {
+        if let Some(v) = probe().await {
+            return v;
+        }
+        assert!(started.elapsed() < patience, "{what}: not done after {patience:?}");
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
+}
+
 /// Runs an async test body once on SQLite and once on PostgreSQL.
 #[macro_export]
 macro_rules! on_both_backends {
