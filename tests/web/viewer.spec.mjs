@@ -161,6 +161,20 @@ async function press(page, selector) {
   await page.locator(selector).evaluate((el) => el.click());
 }
 
+/** Opens the collapsed sections (`<details>`) around an element by clicking their summaries, outermost first, as a person would. */
+async function reveal(page, selector) {
+  const marks = await page.locator(selector).evaluate((el) => {
+    const closed = [];
+    for (let d = el.closest('details'); d; d = d.parentElement && d.parentElement.closest('details')) if (!d.open) closed.unshift(d);
+    return closed.map((d) => {
+      const mark = `${Date.now()}-${Math.random()}`;
+      d.querySelector(':scope > summary').dataset.reveal = mark;
+      return mark;
+    });
+  });
+  for (const mark of marks) await page.click(`summary[data-reveal="${mark}"]`);
+}
+
 async function shoot(page, name) {
   if (!cfg.screenshots) return;
   const path = join(cfg.screenshots, `${name}.png`);
@@ -287,6 +301,7 @@ async function viewerPage(browser) {
   const loadedAt = Date.now() / 1000;
   await checkWhenReady(ready, 'the history slider moves a marker to its stored position', async () => {
     const historyTo = Math.ceil(loadedAt) + 1;
+    await reveal(page, '#history-slider');
     await page.evaluate(
       ([from, to]) => {
         for (const [id, value] of [['history-from', from], ['history-to', to]]) {
@@ -365,6 +380,7 @@ async function viewerPage(browser) {
       const rows = () => page.evaluate(() => [...document.querySelectorAll('#cloud-list [data-cloud-id]')].map((e) => e.dataset.cloudId));
       const before = new Set(await rows());
       const siteId = await page.evaluate(() => window.sitetwin.siteId);
+      await reveal(page, '#upload-kind');
       await page.selectOption('#upload-kind', 'other');
       await page.setInputFiles('#upload-input', cfg.uploadFile);
       const added = await page
