@@ -213,6 +213,9 @@ async fn viewer_page_in_headless_chromium() {
         "the canvas is not blank",
         "live markers match the live API within a step",
         "the history slider moves a marker to its stored position",
+        "the exports hold the loaded history as the API serves it",
+        "the measure tool gives the distance between two picked map points",
+        "clicking a camera shows its field of view on the map",
         "an upload through the page creates a cloud",
         "no console errors on the page",
         "auth: the page asks for a token and loads the site with it",
@@ -229,4 +232,25 @@ async fn viewer_page_in_headless_chromium() {
     assert_eq!(s, 200, "{c}");
     assert_eq!(c["points"], UPLOAD_POINTS, "{c}");
     app.finish().await;
+}
+
+/// The page's pure modules (viewer maths, picking, the history playback rule) against closed-form
+/// cases, with node's own test runner (`node --test`, no packages): they need no browser.
+#[test]
+fn viewer_modules_pass_their_node_tests() {
+    let Some(node) = on_path("node") else {
+        eprintln!("NOTICE: node is not on PATH; skipping the viewer's node tests");
+        return;
+    };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/web");
+    let files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("tests/web")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.to_string_lossy().ends_with(".test.mjs"))
+        .collect();
+    assert!(files.len() >= 3, "the viewer's node tests are missing from {}", dir.display());
+    let out = std::process::Command::new(node).arg("--test").args(&files).output().expect("run node --test");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "node --test failed:\n{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("# fail 0"), "{text}");
 }

@@ -16,7 +16,7 @@
 // line of stdout is JSON: {checks: [{name, ok, detail}], screenshots: [paths], figures: {...}};
 // the exit status is 0 only when every check that ran passed. A check whose input was not given
 // is not run and not listed.
-import { mkdirSync, writeFileSync } from 'node:fs';
+import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { launchChromium, waitReady } from './browser.mjs';
 
@@ -367,11 +367,75 @@ async function viewerPage(browser) {
     return `object ${chosen.id} at t=${t}: ${(off * 1000).toFixed(3)} mm from its stored position, ${changed}/${withMarker.length} px around (${xy.map((v) => v.toFixed(0))}) change when it is hidden`;
   });
 
+  await checkWhenReady(ready, 'the exports hold the loaded history as the API serves it', async () => {
+    const id = figures.history && figures.history.object;
+    must(id, 'the history check found no object to look for in the export');
+    const range = await page.evaluate(() => [document.getElementById('history-slider').min, document.getElementById('history-slider').max].map(Number));
+    // The range may end after now, and the site is live: compare what was stored well before it.
+    const settled = Date.now() / 1000 - 2;
+    const stored = (await trajectory(id, range[0], range[1])).filter((p) => p.t < settled);
+    must(stored.length > 0, `object ${id} has no stored positions in the loaded range`);
+    for (const [button, format] of [['#export-geojson', 'geojson'], ['#export-mfjson', 'mfjson']]) {
+      const [download] = await Promise.all([page.waitForEvent('download', { timeout: PATIENCE_MS }), press(page, button)]);
+      const doc = JSON.parse(readFileSync(await download.path(), 'utf8'));
+      must(doc.type === 'FeatureCollection' && Array.isArray(doc.features), `${format}: not a FeatureCollection`);
+      const feature = doc.features.find((f) => f.id === id);
+      must(feature, `${format}: object ${id} is missing from the ${doc.features.length} exported features`);
+      const coords = format === 'geojson' ? (feature.geometry.type === 'Point' ? [feature.geometry.coordinates] : feature.geometry.coordinates) : feature.temporalGeometry.coordinates;
+      must(coords.length >= stored.length, `${format}: object ${id} exported with ${coords.length} positions, the API stores ${stored.length} in the range`);
+      stored.forEach((p, k) => {
+        const [lon, lat] = coords[k];
+        must(Math.abs(lon - p.wgs84.lon) < 1e-9 && Math.abs(lat - p.wgs84.lat) < 1e-9, `${format}: position ${k} is ${lon}, ${lat}, stored ${p.wgs84.lon}, ${p.wgs84.lat}`);
+      });
+    }
+    return `object ${id}: ${stored.length} positions in both exports`;
+  });
+
   await checkWhenReady(ready, '#history-live goes back to live', async () => {
     await press(page, '#history-live');
     await page.waitForFunction(() => window.sitetwin.mode === 'live', null, { timeout: 10_000 }).catch(() => {
       throw new Error('mode stayed history after #history-live');
     });
+  });
+
+  phase.now = 'tools';
+  await checkWhenReady(ready, 'the measure tool gives the distance between two picked map points', async () => {
+    const box = await page.locator('#viewer-canvas').boundingBox();
+    // Two spots on the map near the middle of the view (the map is framed there).
+    const spots = [[0.42, 0.55], [0.6, 0.62]].map(([fx, fy]) => [box.x + box.width * fx, box.y + box.height * fy]);
+    const picked = await page.evaluate((spots) => spots.map(([x, y]) => window.sitetwin.viewer.pick(x, y)), spots);
+    must(picked.every(Boolean), `no map point under ${JSON.stringify(spots)}`);
+    await press(page, '#measure-toggle');
+    for (const [x, y] of spots) await page.mouse.click(x, y);
+    const text = await page.waitForFunction(() => /^[\d.]+ m/.test(document.getElementById('measure-result').textContent), null, { timeout: 10_000 })
+      .then(() => page.textContent('#measure-result'))
+      .catch(() => { throw new Error('#measure-result shows no distance after two clicks on the map'); });
+    await press(page, '#measure-toggle');
+    const shown = Number(text.split(' ')[0]);
+    const expected = distance(picked[0].position, picked[1].position);
+    must(Math.abs(shown - expected) < 0.01, `the tool says ${shown} m, the picked points are ${expected.toFixed(3)} m apart`);
+    return `${text}`;
+  });
+
+  await checkWhenReady(ready, 'clicking a camera shows its field of view on the map', async () => {
+    await reveal(page, '#camera-list');
+    const grid = () => page.evaluate(() => {
+      const { w, h, data } = window.__sitetwinPixels();
+      const out = [];
+      for (let y = 4; y < h; y += 8) for (let x = 4; x < w; x += 8) { const i = (y * w + x) * 4; out.push(data[i], data[i + 1], data[i + 2]); }
+      return out;
+    });
+    const before = await grid();
+    await page.locator('#camera-list [data-camera-id]').first().click();
+    await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+    const after = await grid();
+    let changed = 0;
+    for (let i = 0; i < before.length; i += 3) if (colourDiff(before.slice(i, i + 3), after.slice(i, i + 3)) > COLOUR_DIFF) changed++;
+    const share = changed / (before.length / 3);
+    // Live markers move between the two frames too, but they cover far less than this.
+    must(share > 0.02, `only ${(share * 100).toFixed(2)} % of the canvas changed when the camera was clicked: no field of view drawn`);
+    await shoot(page, 'camera-fov');
+    return `${(share * 100).toFixed(1)} % of the canvas covered by the field of view`;
   });
 
   phase.now = 'upload';
