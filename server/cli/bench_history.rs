@@ -4,7 +4,9 @@
 //! `--positions` rows are stored (10 M by default: 100 objects × 10 Hz × 10 000 s). Rows are bulk
 //! loaded with the object store's own multi-row statements, 20 000 rows per transaction. The
 //! queries then go through the real router (extractors, SQL, JSON encoding) with random objects and
-//! times from a fixed seed, and p50/p95/max are printed per query against the 50 ms p95 target.
+//! times from a fixed seed, and p50/p95/max are printed per query against the 50 ms p95 target,
+//! with the CPU time the process spent per request (all threads: the executor's and SQLite's
+//! workers), which a shared machine's noise disturbs far less than the wall-clock percentiles.
 
 use std::time::{Duration, Instant};
 
@@ -143,7 +145,7 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
             })
         }),
     ];
-    println!("{:<40} {:>9} {:>9} {:>9} {:>8}  (target p95 < 50 ms)", "query", "p50 ms", "p95 ms", "max ms", "items");
+    println!("{:<40} {:>9} {:>9} {:>9} {:>8} {:>8}  (target p95 < 50 ms)", "query", "p50 ms", "p95 ms", "max ms", "cpu ms", "items");
     for (name, make) in &queries {
         // A few untimed requests warm the caches as a running server's would be.
         for _ in 0..5 {
@@ -151,11 +153,13 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
         }
         let mut times = Vec::with_capacity(args.samples);
         let mut items = 0usize;
+        let mut cpu = Duration::ZERO;
         for _ in 0..args.samples {
             let uri = make(&mut rng);
-            let t = Instant::now();
+            let (t, cpu_before) = (Instant::now(), process_cpu_time());
             let body = request(&app, &uri).await?;
             times.push(t.elapsed());
+            cpu += process_cpu_time().saturating_sub(cpu_before);
             items += count_items(&body);
         }
         times.sort();
@@ -163,10 +167,11 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
         let p95 = q(0.95);
         println!(
-            "{name:<40} {:>9.2} {:>9.2} {:>9.2} {:>8.0}  {}",
+            "{name:<40} {:>9.2} {:>9.2} {:>9.2} {:>8.2} {:>8.0}  {}",
             ms(q(0.5)),
             ms(p95),
             ms(*times.last().unwrap_or(&Duration::ZERO)),
+            ms(cpu) / args.samples as f64,
             items as f64 / args.samples as f64,
             if p95 < Duration::from_millis(50) { "ok" } else { "OVER" }
         );
@@ -297,6 +302,21 @@ async fn request(app: &axum::Router, uri: &str) -> Result<Vec<u8>, CliError> {
         return Err(CliError::Failed(format!("{uri}: {status}: {}", String::from_utf8_lossy(&body))));
     }
     Ok(body)
+}
+
+/// User + system time of the whole process so far (every thread), from `getrusage`; zero where
+/// there is none.
+fn process_cpu_time() -> Duration {
+    #[cfg(unix)]
+    {
+        // SAFETY: getrusage only writes the struct it is given, and all zeros is a valid `rusage`.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } == 0 {
+            let micros = |t: libc::timeval| Duration::from_micros(t.tv_sec as u64 * 1_000_000 + t.tv_usec as u64);
+            return micros(usage.ru_utime) + micros(usage.ru_stime);
+        }
+    }
+    Duration::ZERO
 }
 
 /// Points or objects in an answer, to show each query returned real work.
