@@ -40,6 +40,9 @@ pub struct Args {
     /// Time the queries on this database's earlier fill instead of refusing a non-empty database.
     #[arg(long)]
     existing: bool,
+    /// Time only the queries whose name contains this text (e.g. `mfjson`), to profile one of them.
+    #[arg(long)]
+    only: Option<String>,
 }
 
 /// Site clock start of the load: 2026-01-01T00:00:00Z.
@@ -145,8 +148,13 @@ async fn bench(config: ServerConfig, args: &Args) -> Result<(), CliError> {
             })
         }),
     ];
+    let chosen: Vec<_> = queries.iter().filter(|(name, _)| args.only.as_deref().is_none_or(|only| name.contains(only))).collect();
+    if chosen.is_empty() {
+        let names: Vec<&str> = queries.iter().map(|(name, _)| *name).collect();
+        return Err(CliError::BadInput(format!("--only matches none of the queries: {}", names.join("; "))));
+    }
     println!("{:<40} {:>9} {:>9} {:>9} {:>8} {:>8}  (target p95 < 50 ms)", "query", "p50 ms", "p95 ms", "max ms", "cpu ms", "items");
-    for (name, make) in &queries {
+    for (name, make) in chosen {
         // A few untimed requests warm the caches as a running server's would be.
         for _ in 0..5 {
             let _ = request(&app, &make(&mut rng)).await?;
