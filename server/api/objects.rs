@@ -324,7 +324,7 @@ async fn get_object(
 ) -> Result<axum::Json<ObjectJson>, ApiError> {
     let o = require_object(&state, &oid).await?;
     let bindings = store::bindings(&state.db, &oid).await?;
-    let latest = store::trajectory_last(&state.db, &oid, i64::MAX, 1).await?.pop();
+    let latest = store::trajectory_last::<PositionRow>(&state.db, &oid, i64::MAX, 1).await?.pop();
     Ok(axum::Json(ObjectJson {
         id: o.id,
         site_id: o.site_id,

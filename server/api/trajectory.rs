@@ -18,7 +18,7 @@
 use axum::extract::State;
 use axum::http::{HeaderValue, header};
 use axum::response::{IntoResponse, Response};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use utoipa::IntoParams;
 use utoipa_axum::router::OpenApiRouter;
@@ -29,7 +29,7 @@ use super::auth::{Authorized, Viewer};
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery};
 use super::objects::{MAX_LIMIT, PositionJson, check_range, decode_cursor, encode_cursor, limit_param, require_object, time_param};
-use crate::storage::objects::{self as store, ObjectRow, PositionRow};
+use crate::storage::objects::{self as store, ObjectRow, PositionRead, PositionRow, TrackPoint};
 use crate::timestamps::{rfc3339, seconds};
 
 pub(super) fn router() -> OpenApiRouter<AppState> {
@@ -100,47 +100,75 @@ async fn get_trajectory(
     }
     let object = require_object(&state, &oid).await?;
 
-    let (points, next) = if let Some(n) = p.last_n {
+    let read = if let Some(n) = p.last_n {
         if from.is_some() || after.is_some() || p.max_points.is_some() {
             return Err(ApiError::bad_request("lastN gives the newest positions; it does not combine with from, cursor or max_points"));
         }
         if !(1..=MAX_LIMIT).contains(&n) {
             return Err(ApiError::unprocessable(format!("lastN must be between 1 and {MAX_LIMIT}, got {n}")));
         }
-        (store::trajectory_last(&state.db, &oid, to.unwrap_or(i64::MAX), n).await?, None)
+        Read::Last { to: to.unwrap_or(i64::MAX), n }
     } else {
         let from = from.unwrap_or(object.first_us);
         let to = to.unwrap_or(object.last_us);
         check_range(from, to)?;
-        let mut rows = match p.max_points {
-            None => {
-                let lower = after.map_or(from, |a| a.saturating_add(1).max(from));
-                store::trajectory(&state.db, &oid, lower, to, limit + 1).await?
-            }
+        match p.max_points {
+            None => Read::Page { lower: after.map_or(from, |a| a.saturating_add(1).max(from)), to, limit },
             Some(m) => {
                 let width = bucket_width(from, to, m);
                 // Resume at the bucket after the cursor's, so no bucket yields twice.
                 let lower = after.map_or(from, |a| from.saturating_add(((a - from).max(0) / width + 1).saturating_mul(width)));
-                store::trajectory_buckets(&state.db, &oid, from, width, lower, to, limit + 1).await?
+                Read::Buckets { origin: from, width, lower, to, limit }
             }
-        };
-        let next = if rows.len() as i64 > limit {
-            rows.truncate(limit as usize);
-            rows.last().map(|r| encode_cursor('t', &r.t_us.to_string()))
-        } else {
-            None
-        };
-        (rows, next)
+        }
     };
     Ok(match format {
-        Format::Json => axum::Json(as_json(&object, points, next)).into_response(),
+        Format::Json => {
+            let (points, next_cursor) = read.run::<PositionRow>(&state, &oid).await?;
+            let points = points.into_iter().map(PositionJson::from).collect();
+            axum::Json(JsonDoc { object_id: &object.id, site_id: &object.site_id, class: &object.class, points, next_cursor }).into_response()
+        }
         Format::GeoJson => {
+            let (points, next) = read.run::<TrackPoint>(&state, &oid).await?;
             let mut r = axum::Json(as_geojson(&object, &points, next)).into_response();
             r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/geo+json"));
             r
         }
-        Format::MfJson => axum::Json(as_mfjson(&object, &points, next)).into_response(),
+        Format::MfJson => {
+            let (points, next) = read.run::<TrackPoint>(&state, &oid).await?;
+            axum::Json(as_mfjson(&object, &points, next)).into_response()
+        }
     })
+}
+
+/// Which positions a trajectory request reads, decided before knowing which columns its format needs.
+#[derive(Debug, Clone, Copy)]
+enum Read {
+    /// The newest `n` at or before `to`; never a next page.
+    Last { to: i64, n: i64 },
+    /// Up to `limit` from `lower` to `to`, then a cursor if more remain.
+    Page { lower: i64, to: i64, limit: i64 },
+    /// The first of each `width` bucket from `origin`, for buckets from `lower` to `to`, paged like [`Read::Page`].
+    Buckets { origin: i64, width: i64, lower: i64, to: i64, limit: i64 },
+}
+
+impl Read {
+    /// The positions, oldest first, and the next page's cursor.
+    async fn run<T: PositionRead>(self, state: &AppState, oid: &str) -> Result<(Vec<T>, Option<String>), ApiError> {
+        let (mut rows, limit): (Vec<T>, i64) = match self {
+            Read::Last { to, n } => return Ok((store::trajectory_last(&state.db, oid, to, n).await?, None)),
+            // One row past the page says whether another page follows.
+            Read::Page { lower, to, limit } => (store::trajectory(&state.db, oid, lower, to, limit + 1).await?, limit),
+            Read::Buckets { origin, width, lower, to, limit } => (store::trajectory_buckets(&state.db, oid, origin, width, lower, to, limit + 1).await?, limit),
+        };
+        let next = if rows.len() as i64 > limit {
+            rows.truncate(limit as usize);
+            rows.last().map(|r| encode_cursor('t', &r.t_us().to_string()))
+        } else {
+            None
+        };
+        Ok((rows, next))
+    }
 }
 
 /// Width of `buckets` equal buckets covering `[from, to]` (both inclusive), at least 1 µs.
@@ -150,58 +178,134 @@ fn bucket_width(from: i64, to: i64, buckets: i64) -> i64 {
     w.clamp(1, i64::MAX as i128) as i64
 }
 
-fn as_json(o: &ObjectRow, points: Vec<PositionRow>, next: Option<String>) -> Value {
-    let points: Vec<PositionJson> = points.into_iter().map(PositionJson::from).collect();
-    json!({ "object_id": o.id, "site_id": o.site_id, "class": o.class, "points": points, "next_cursor": next })
+// The documents are serialised straight from these types: building a `serde_json::Value` tree first
+// cost an allocation per key of every point, more than the query itself on SQLite.
+
+/// `format=json`.
+#[derive(Serialize)]
+struct JsonDoc<'a> {
+    object_id: &'a str,
+    site_id: &'a str,
+    class: &'a str,
+    points: Vec<PositionJson>,
+    next_cursor: Option<String>,
+}
+
+/// A JSON array of `f(point)` for every point, made while it is written (no vector in between).
+struct Each<'a, R>(&'a [TrackPoint], fn(&TrackPoint) -> R);
+
+impl<R: Serialize> Serialize for Each<'_, R> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.0.iter().map(self.1))
+    }
 }
 
 /// `[lon, lat, h]`, GeoJSON's axis order.
-fn lon_lat_h(p: &PositionRow) -> [f64; 3] {
+fn lon_lat_h(p: &TrackPoint) -> [f64; 3] {
     [p.wgs84[1], p.wgs84[0], p.wgs84[2]]
 }
 
-fn as_geojson(o: &ObjectRow, points: &[PositionRow], next: Option<String>) -> Value {
-    let coords: Vec<[f64; 3]> = points.iter().map(lon_lat_h).collect();
-    let geometry = match coords.len() {
-        0 => Value::Null,
-        1 => json!({ "type": "Point", "coordinates": coords[0] }),
-        _ => json!({ "type": "LineString", "coordinates": coords }),
-    };
-    json!({
-        "type": "Feature",
-        "id": o.id,
-        "geometry": geometry,
-        "properties": {
-            "object_id": o.id,
-            "site_id": o.site_id,
-            "class": o.class,
-            "times": points.iter().map(|p| rfc3339(p.t_us)).collect::<Vec<_>>(),
-            "t": points.iter().map(|p| seconds(p.t_us)).collect::<Vec<_>>(),
-        },
-        "next_cursor": next,
-    })
+fn time_text(p: &TrackPoint) -> String {
+    rfc3339(p.t_us)
 }
 
-fn as_mfjson(o: &ObjectRow, points: &[PositionRow], next: Option<String>) -> Value {
-    let datetimes: Vec<String> = points.iter().map(|p| rfc3339(p.t_us)).collect();
-    let mut feature = json!({
-        "type": "Feature",
-        "id": o.id,
-        "properties": { "object_id": o.id, "site_id": o.site_id, "class": o.class },
-        "temporalGeometry": {
-            "type": "MovingPoint",
-            "coordinates": points.iter().map(lon_lat_h).collect::<Vec<_>>(),
-            "datetimes": datetimes,
-            "interpolation": "Linear",
+fn time_seconds(p: &TrackPoint) -> f64 {
+    seconds(p.t_us)
+}
+
+/// The object's own members, MF-JSON's `properties`.
+#[derive(Serialize)]
+struct ObjectProperties<'a> {
+    object_id: &'a str,
+    site_id: &'a str,
+    class: &'a str,
+}
+
+/// `format=geojson`: a `Feature` with the track as its geometry.
+#[derive(Serialize)]
+struct GeoJsonDoc<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    id: &'a str,
+    geometry: Option<Geometry<'a>>,
+    properties: GeoJsonProperties<'a>,
+    next_cursor: Option<String>,
+}
+
+#[derive(Serialize)]
+#[serde(tag = "type", content = "coordinates")]
+enum Geometry<'a> {
+    Point([f64; 3]),
+    LineString(Each<'a, [f64; 3]>),
+}
+
+#[derive(Serialize)]
+struct GeoJsonProperties<'a> {
+    object_id: &'a str,
+    site_id: &'a str,
+    class: &'a str,
+    times: Each<'a, String>,
+    t: Each<'a, f64>,
+}
+
+fn as_geojson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option<String>) -> GeoJsonDoc<'a> {
+    let geometry = match points {
+        [] => None,
+        [one] => Some(Geometry::Point(lon_lat_h(one))),
+        _ => Some(Geometry::LineString(Each(points, lon_lat_h))),
+    };
+    GeoJsonDoc {
+        kind: "Feature",
+        id: &o.id,
+        geometry,
+        properties: GeoJsonProperties {
+            object_id: &o.id,
+            site_id: &o.site_id,
+            class: &o.class,
+            times: Each(points, time_text),
+            t: Each(points, time_seconds),
         },
-        "crs": { "type": "Name", "properties": { "name": "urn:ogc:def:crs:OGC::CRS84h" } },
-        "trs": { "type": "Link", "properties": { "type": "OGCDEF", "href": "http://www.opengis.net/def/uom/ISO-8601/0/Gregorian" } },
-        "next_cursor": next,
-    });
-    if let (Some(first), Some(last)) = (datetimes.first(), datetimes.last()) {
-        feature["time"] = json!([first, last]);
+        next_cursor,
     }
-    feature
+}
+
+/// `format=mfjson`: an MF-JSON `Feature` with a `MovingPoint`.
+#[derive(Serialize)]
+struct MfJsonDoc<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    id: &'a str,
+    properties: ObjectProperties<'a>,
+    #[serde(rename = "temporalGeometry")]
+    temporal_geometry: MovingPoint<'a>,
+    crs: Value,
+    trs: Value,
+    /// First and last time; absent for no positions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    time: Option<[String; 2]>,
+    next_cursor: Option<String>,
+}
+
+#[derive(Serialize)]
+struct MovingPoint<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    coordinates: Each<'a, [f64; 3]>,
+    datetimes: Each<'a, String>,
+    interpolation: &'static str,
+}
+
+fn as_mfjson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option<String>) -> MfJsonDoc<'a> {
+    MfJsonDoc {
+        kind: "Feature",
+        id: &o.id,
+        properties: ObjectProperties { object_id: &o.id, site_id: &o.site_id, class: &o.class },
+        temporal_geometry: MovingPoint { kind: "MovingPoint", coordinates: Each(points, lon_lat_h), datetimes: Each(points, time_text), interpolation: "Linear" },
+        crs: json!({ "type": "Name", "properties": { "name": "urn:ogc:def:crs:OGC::CRS84h" } }),
+        trs: json!({ "type": "Link", "properties": { "type": "OGCDEF", "href": "http://www.opengis.net/def/uom/ISO-8601/0/Gregorian" } }),
+        time: points.first().zip(points.last()).map(|(first, last)| [time_text(first), time_text(last)]),
+        next_cursor,
+    }
 }
 
 #[cfg(test)]
@@ -217,5 +321,71 @@ mod tests {
             assert!(buckets <= m as i128, "{from}..{to} in {m}: width {w} gives {buckets}");
         }
         assert_eq!(bucket_width(0, 999, 10), 100);
+    }
+
+    fn object() -> ObjectRow {
+        ObjectRow { id: "obj_a".into(), site_id: "site_b".into(), class: "person".into(), first_us: 0, last_us: 9 }
+    }
+
+    fn track(n: usize) -> Vec<TrackPoint> {
+        (0..n).map(|i| TrackPoint { t_us: 1_700_000_000_000_000 + i as i64 * 100_000, wgs84: [47.37 + i as f64 * 1e-6, 8.54, 408.25] }).collect()
+    }
+
+    /// The members each document had when it was built as a `serde_json::Value` (key order aside).
+    fn as_value<T: Serialize>(doc: &T) -> Value {
+        serde_json::from_slice(&serde_json::to_vec(doc).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn geojson_is_a_feature_with_a_point_a_line_or_no_geometry() {
+        let o = object();
+        for n in [0, 1, 3] {
+            let points = track(n);
+            let coords: Vec<Value> = points.iter().map(|p| json!([p.wgs84[1], p.wgs84[0], p.wgs84[2]])).collect();
+            let geometry = match n {
+                0 => Value::Null,
+                1 => json!({ "type": "Point", "coordinates": coords[0] }),
+                _ => json!({ "type": "LineString", "coordinates": coords }),
+            };
+            let want = json!({
+                "type": "Feature",
+                "id": "obj_a",
+                "geometry": geometry,
+                "properties": {
+                    "object_id": "obj_a", "site_id": "site_b", "class": "person",
+                    "times": points.iter().map(|p| rfc3339(p.t_us)).collect::<Vec<_>>(),
+                    "t": points.iter().map(|p| seconds(p.t_us)).collect::<Vec<_>>(),
+                },
+                "next_cursor": if n == 3 { json!("abc") } else { Value::Null },
+            });
+            assert_eq!(as_value(&as_geojson(&o, &points, (n == 3).then(|| "abc".to_string()))), want, "{n} points");
+        }
+    }
+
+    #[test]
+    fn mfjson_is_a_moving_point_with_its_time_span_when_not_empty() {
+        let o = object();
+        for n in [0, 2] {
+            let points = track(n);
+            let datetimes: Vec<String> = points.iter().map(|p| rfc3339(p.t_us)).collect();
+            let mut want = json!({
+                "type": "Feature",
+                "id": "obj_a",
+                "properties": { "object_id": "obj_a", "site_id": "site_b", "class": "person" },
+                "temporalGeometry": {
+                    "type": "MovingPoint",
+                    "coordinates": points.iter().map(|p| [p.wgs84[1], p.wgs84[0], p.wgs84[2]]).collect::<Vec<_>>(),
+                    "datetimes": datetimes,
+                    "interpolation": "Linear",
+                },
+                "crs": { "type": "Name", "properties": { "name": "urn:ogc:def:crs:OGC::CRS84h" } },
+                "trs": { "type": "Link", "properties": { "type": "OGCDEF", "href": "http://www.opengis.net/def/uom/ISO-8601/0/Gregorian" } },
+                "next_cursor": null,
+            });
+            if n > 0 {
+                want["time"] = json!([datetimes[0], datetimes[n - 1]]);
+            }
+            assert_eq!(as_value(&as_mfjson(&o, &points, None)), want, "{n} points");
+        }
     }
 }

@@ -11,7 +11,7 @@ mod write;
 
 use serde::{Deserialize, Serialize};
 
-pub use read::{SiteFilter, bindings, get_object, latest_positions, objects_in_range, step_objects, trajectory, trajectory_buckets, trajectory_last};
+pub use read::{PositionRead, SiteFilter, TrackPoint, bindings, get_object, latest_positions, objects_in_range, step_objects, trajectory, trajectory_buckets, trajectory_last};
 pub(crate) use write::insert_positions;
 pub use write::{WriteBatch, delete_empty_objects, delete_positions_before, last_t, progress, write_batch};
 
