@@ -76,9 +76,14 @@ impl Db {
             .after_connect(move |conn, _meta| {
                 Box::pin(async move {
                     if backend == Backend::Sqlite {
+                        // mmap_size: reads map the file instead of copying each page out of the OS
+                        // cache with pread, which a history page of 1000 positions does ~1000 times
+                        // (one object's rows are spread over the table). 2147418112 is SQLite's
+                        // default compile-time cap (SQLITE_MAX_MMAP_SIZE); beyond it pages are read
+                        // as before. Writes still go through write(); WAL frames are not mapped.
                         conn.execute(
                             "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; \
-                             PRAGMA foreign_keys = ON; PRAGMA busy_timeout = 10000;",
+                             PRAGMA foreign_keys = ON; PRAGMA busy_timeout = 10000; PRAGMA mmap_size = 2147418112;",
                         )
                         .await?;
                     }
