@@ -159,7 +159,9 @@ impl Read {
             Read::Last { to, n } => return Ok((store::trajectory_last(&state.db, oid, to, n).await?, None)),
             // One row past the page says whether another page follows.
             Read::Page { lower, to, limit } => (store::trajectory(&state.db, oid, lower, to, limit + 1).await?, limit),
-            Read::Buckets { origin, width, lower, to, limit } => (store::trajectory_buckets(&state.db, oid, origin, width, lower, to, limit + 1).await?, limit),
+            Read::Buckets { origin, width, lower, to, limit } => {
+                (store::trajectory_buckets(&state.db, oid, origin, width, lower, to, limit + 1).await?, limit)
+            }
         };
         let next = if rows.len() as i64 > limit {
             rows.truncate(limit as usize);
@@ -300,7 +302,12 @@ fn as_mfjson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option
         kind: "Feature",
         id: &o.id,
         properties: ObjectProperties { object_id: &o.id, site_id: &o.site_id, class: &o.class },
-        temporal_geometry: MovingPoint { kind: "MovingPoint", coordinates: Each(points, lon_lat_h), datetimes: Each(points, time_text), interpolation: "Linear" },
+        temporal_geometry: MovingPoint {
+            kind: "MovingPoint",
+            coordinates: Each(points, lon_lat_h),
+            datetimes: Each(points, time_text),
+            interpolation: "Linear",
+        },
         crs: json!({ "type": "Name", "properties": { "name": "urn:ogc:def:crs:OGC::CRS84h" } }),
         trs: json!({ "type": "Link", "properties": { "type": "OGCDEF", "href": "http://www.opengis.net/def/uom/ISO-8601/0/Gregorian" } }),
         time: points.first().zip(points.last()).map(|(first, last)| [time_text(first), time_text(last)]),
