@@ -37,9 +37,9 @@ pub struct ParsedFrame {
 /// What a submitted batch came to.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 pub struct Submitted {
-    /// Frames stored and passed on.
+    /// Frames stored.
     pub accepted: usize,
-    /// Frames already logged before (re-sent): ignored.
+    /// Frames already logged before (re-sent): not stored again, and dropped by the pipeline.
     pub duplicates: usize,
 }
 
@@ -71,42 +71,38 @@ impl Ingest {
         Ingest { log, source, changes, config, out, runners: Mutex::new(HashMap::new()) }
     }
 
-    /// Logs the frames of `camera_id` durably, then passes the new ones to the site's pipeline.
-    /// An error means nothing of the batch was acknowledged (the caller may send it again).
+    /// Logs the frames of `camera_id` durably and passes them to the site's pipeline. An error means
+    /// nothing of the batch was acknowledged (the caller may send it again).
+    ///
+    /// The pipeline gets the frames while the log commits them, not after: the commit (a group
+    /// commit, tens of milliseconds) would otherwise sit on every frame's path to the live view. A
+    /// frame is therefore fused before it is durable; if its commit fails, the client is told so
+    /// and sends it again, and the pipeline drops the repeat as a duplicate (as it drops a frame the
+    /// log already had). Only the answer waits for durability.
     pub async fn submit(&self, site_id: &str, camera_id: &str, frames: Vec<ParsedFrame>) -> Result<Submitted, String> {
-        let logged: Vec<LoggedFrame> = frames
-            .iter()
-            .map(|f| LoggedFrame {
-                site_id: site_id.to_string(),
-                camera_id: camera_id.to_string(),
-                frame: f.frame.frame,
-                t_us: micros(f.frame.t.unwrap_or_default()),
-                line: f.line.clone(),
-            })
-            .collect();
-        let new = self.log.append(logged).await?;
-        let mut fresh: Vec<IncomingFrame> = frames
-            .into_iter()
-            .zip(&new)
-            .filter(|(_, n)| **n)
-            .map(|(mut f, _)| {
-                // The pipeline sees the time as logged (µs), as a replay will.
-                f.frame.t = Some(micros(f.frame.t.unwrap_or_default()) as f64 / 1e6);
-                IncomingFrame { camera_id: camera_id.to_string(), frame: f.frame }
-            })
-            .collect();
+        let mut logged = Vec::with_capacity(frames.len());
+        let mut live = Vec::with_capacity(frames.len());
+        for f in frames {
+            let t_us = micros(f.frame.t.unwrap_or_default());
+            logged.push(LoggedFrame { site_id: site_id.to_string(), camera_id: camera_id.to_string(), frame: f.frame.frame, t_us, line: f.line });
+            // The pipeline sees the time as logged (µs), as a replay will.
+            let mut frame = f.frame;
+            frame.t = Some(t_us as f64 / 1e6);
+            live.push(IncomingFrame { camera_id: camera_id.to_string(), frame });
+        }
         // The pipeline takes a camera's frames as a time-ordered stream (it releases at the
         // cameras' watermark); a batch written in another order is put in order here.
-        fresh.sort_by(|a, b| a.frame.t.unwrap_or_default().total_cmp(&b.frame.t.unwrap_or_default()));
-        let submitted = Submitted { accepted: fresh.len(), duplicates: new.len() - fresh.len() };
-        if !fresh.is_empty() {
+        live.sort_by(|a, b| a.frame.t.unwrap_or_default().total_cmp(&b.frame.t.unwrap_or_default()));
+        if !live.is_empty() {
             let runner = self.runner(site_id);
-            if runner.send(fresh).await.is_err() {
-                // The runner stopped (its site is being deleted); the frames are logged.
+            if runner.send(live).await.is_err() {
+                // The runner stopped (its site is being deleted); the frames are still logged.
                 self.forget(site_id);
             }
         }
-        Ok(submitted)
+        let new = self.log.append(logged).await?;
+        let accepted = new.iter().filter(|n| **n).count();
+        Ok(Submitted { accepted, duplicates: new.len() - accepted })
     }
 
     /// The pipeline status of `site_id`, if it has one running.
