@@ -302,6 +302,11 @@ impl SitePipeline {
             }
             self.process(r.item, r.late, &mut steps)?;
         }
+        if let (true, Cadence::Fixed(s)) = (self.in_order_cameras, self.cadence) {
+            // Every camera has passed the watermark (or will next deliver after it): the ticks
+            // before it are final now, without waiting for a frame after them.
+            self.ticks_before(s, self.buffer.released_through(), &mut steps);
+        }
         Ok(steps)
     }
 
@@ -346,21 +351,10 @@ impl SitePipeline {
                     self.pending_t = Some(t);
                 }
                 Cadence::Fixed(s) => {
-                    // Ticks are k·s for integer k, not a running sum: on an epoch clock (t ≈ 1.7e9 s)
-                    // adding s a thousand times drifts by tens of microseconds.
-                    let mut k = self.next_tick.unwrap_or_else(|| (t / s).ceil() as i64);
-                    // After a pause in the input (cameras off for the night) the clock jumps: ticks
-                    // are emitted while objects could still be coasting, not for every tick of the gap.
-                    let fill_until = self.last_input_t.map_or(f64::INFINITY, |last| last + MAX_TICK_FILL_S);
-                    while (k as f64) * s < t {
-                        if (k as f64) * s > fill_until {
-                            k = (t / s).ceil() as i64;
-                            break;
-                        }
-                        steps.push(self.step(k as f64 * s));
-                        k += 1;
+                    if self.next_tick.is_none() {
+                        self.next_tick = Some((t / s).ceil() as i64);
                     }
-                    self.next_tick = Some(k);
+                    self.ticks_before(s, t, steps);
                 }
             }
         }
@@ -375,6 +369,24 @@ impl SitePipeline {
         let ended: Vec<u64> = self.cameras[frame.camera].tracker.tracks().filter(|k| k.state() == Lifecycle::Removed).map(|k| k.id()).collect();
         self.fusion.tracks_ended(frame.camera, &ended);
         Ok(())
+    }
+
+    /// Emits the fixed ticks before `t` not emitted yet. Ticks are k·s for integer k, not a running
+    /// sum: on an epoch clock (t ≈ 1.7e9 s) adding s a thousand times drifts by tens of microseconds.
+    fn ticks_before(&mut self, s: f64, t: f64, steps: &mut Vec<Step>) {
+        let Some(mut k) = self.next_tick else { return };
+        // After a pause in the input (cameras off for the night) the clock jumps: ticks are emitted
+        // while objects could still be coasting, not for every tick of the gap.
+        let fill_until = self.last_input_t.map_or(f64::INFINITY, |last| last + MAX_TICK_FILL_S);
+        while (k as f64) * s < t {
+            if (k as f64) * s > fill_until {
+                k = (t / s).ceil() as i64;
+                break;
+            }
+            steps.push(self.step(k as f64 * s));
+            k += 1;
+        }
+        self.next_tick = Some(k);
     }
 
     /// Runs the camera's tracker on the frame and back-projects its confirmed, updated tracks.
