@@ -217,6 +217,8 @@ async fn viewer_page_in_headless_chromium() {
         "the measure tool gives the distance between two picked map points",
         "clicking a camera shows its field of view on the map",
         "an upload through the page creates a cloud",
+        "a registration started from the page is followed to its end",
+        "the calibration helper runs on the server and shows its reprojection errors",
         "no console errors on the page",
         "auth: the page asks for a token and loads the site with it",
         "auth: the live websocket passes access_token",

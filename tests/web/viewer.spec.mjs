@@ -463,6 +463,51 @@ async function viewerPage(browser) {
     });
   }
 
+  phase.now = 'registration';
+  if (figures.upload) {
+    await checkWhenReady(ready, 'a registration started from the page is followed to its end', async () => {
+      await reveal(page, '#registration-start');
+      await page.selectOption('#registration-source', figures.upload.cloud);
+      const target = await page.evaluate((source) => [...document.querySelectorAll('#registration-target option')].map((o) => o.value).find((v) => v !== source), figures.upload.cloud);
+      must(target, 'no other cloud to register onto');
+      await page.selectOption('#registration-target', target);
+      await press(page, '#registration-start');
+      const text = await page
+        .waitForFunction(() => /: (succeeded|failed|cancelled)/.test(document.getElementById('job-status').textContent), null, { timeout: 120_000 })
+        .then(() => page.textContent('#job-status'))
+        .catch(async () => {
+          throw new Error(`#job-status never showed the job's end: "${await page.textContent('#job-status')}"`);
+        });
+      const id = text.split(':')[0].trim();
+      const job = await getJson(cfg.url, `/api/v1/registrations/${id}`);
+      must(text.includes(job.state), `#job-status says "${text}", the API has the job ${job.state}`);
+      must(job.source === figures.upload.cloud && job.target === target, `the job registers ${job.source} onto ${job.target}, not what the page chose`);
+      if (job.state === 'failed') must(text.includes(job.error || 'no reason given'), `the page does not give the job's reason: "${text}" vs "${job.error}"`);
+      return `${id} ${job.state}${job.error ? ` (${job.error.slice(0, 80)})` : ''}`;
+    });
+  }
+
+  phase.now = 'calibration';
+  await checkWhenReady(ready, 'the calibration helper runs on the server and shows its reprojection errors', async () => {
+    await reveal(page, '#camera-list');
+    await page.locator('#camera-list [data-camera-id] button').first().evaluate((b) => b.click());
+    const rows = await page.locator('#calib-rows tr').count();
+    must(rows >= 4, `the calibration table has ${rows} rows; the camera's correspondences should fill it`);
+    await press(page, '#calib-run');
+    const status = await page
+      .waitForFunction(() => /calibrated|error|refused|incomplete|at least/.test(document.getElementById('calib-status').textContent), null, { timeout: PATIENCE_MS })
+      .then(() => page.textContent('#calib-status'));
+    must(status.startsWith('calibrated'), `the calibration did not run: "${status}"`);
+    const cameraId = await page.locator('#camera-list tr.selected').getAttribute('data-camera-id');
+    const camera = await getJson(cfg.url, `/api/v1/cameras/${cameraId}`);
+    must(camera.calibration.source === 'correspondences', `the camera's pose came from ${camera.calibration.source}, not the page's calibration`);
+    must(status.includes(camera.calibration.rmse_px.toFixed(2)), `the page says "${status}", the API's RMSE is ${camera.calibration.rmse_px}`);
+    const shown = await page.evaluate(() => [...document.querySelectorAll('#calib-rows tr')].map((tr) => Number(tr.lastElementChild.textContent)));
+    camera.calibration.residuals_px.forEach((r, k) => must(Math.abs(shown[k] - r) < 0.006, `row ${k + 1} shows ${shown[k]} px, the API ${r}`));
+    await press(page, '#calib-close');
+    return `${status}`;
+  });
+
   await check('no console errors on the page', async () => {
     const caught = await page.evaluate(() => window.sitetwin && window.sitetwin.errors).catch(() => null);
     const all = [...errors, ...(caught || []).map((e) => `[page] sitetwin.errors: ${e}`)];

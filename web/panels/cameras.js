@@ -58,8 +58,9 @@ export class CamerasPanel {
     }));
   }
 
-  select(id) {
-    this.selected = this.selected === id ? null : id;
+  /** Shows the camera's field of view; a second click on the same camera hides it (unless `keep`). */
+  select(id, keep = false) {
+    this.selected = this.selected === id && !keep ? null : id;
     this.viewer.showFov(this.selected);
     for (const tr of this.$list.children) tr.classList.toggle('selected', tr.dataset.cameraId === this.selected);
   }
@@ -94,7 +95,7 @@ export class CamerasPanel {
     this.showResiduals(camera.calibration);
     this.$calibStatus.className = 'muted';
     this.$calibStatus.textContent = rmseText(camera) === '—' ? 'no reprojection error yet' : `reprojection RMSE ${rmseText(camera)} px`;
-    this.select(id);
+    this.select(id, true);
   }
 
   closeCalibration() {
