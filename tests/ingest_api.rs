@@ -11,7 +11,7 @@ use common::{Backend, TestApp, json_request, request};
 use futures_util::SinkExt;
 use nalgebra::Point3;
 use serde_json::{Value, json};
-use sitetwin_tracking::camera::Extrinsics;
+use sitetwin_tracking::camera::{Camera, Distortion, Extrinsics, Intrinsics};
 use tokio_tungstenite::tungstenite::Message;
 
 async fn site_and_camera(app: &TestApp) -> (String, String) {
@@ -136,4 +136,75 @@ async fn websocket_lines_stand_alone_sqlite() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn websocket_lines_stand_alone_postgres() {
     socket(Backend::Postgres).await;
+}
+
+/// Before the site has a map, cameras with ground correspondences are fused on their ground
+/// homographies: positions on the ground plane their clicks give, `method` homography and no map
+/// version; cameras without them wait for the map (see `batches`).
+async fn homography_before_the_map(backend: Backend) {
+    let Some(app) = TestApp::start(backend).await else { return };
+    let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "no map", "origin": {"lat": 38.88, "lon": -76.56, "h": 0.0}}))).await;
+    assert_eq!(s, 201, "{site}");
+    let site = site["id"].as_str().unwrap().to_string();
+    let intrinsics = Intrinsics { fx: 500.0, fy: 500.0, cx: 319.5, cy: 179.5, distortion: Distortion([0.0; 5]) };
+    let e = Extrinsics::look_at(&Point3::new(0.0, -20.0, 8.0), &Point3::new(0.0, 0.0, 0.0)).unwrap();
+    let camera = Camera::new(640, 360, intrinsics, e).unwrap();
+    // Six clicks on flat ground (z = 0), spread over the view.
+    let clicks: Vec<Value> = [(-6.0, -4.0), (6.0, -4.0), (-8.0, 6.0), (8.0, 6.0), (0.0, 12.0), (2.0, 0.0)]
+        .into_iter()
+        .map(|(x, y)| {
+            let p = Point3::new(x, y, 0.0);
+            let px = camera.project(&p).unwrap();
+            json!({"pixel": [px.x, px.y], "site": [x, y, 0.0]})
+        })
+        .collect();
+    let entry = json!({"id": "gate", "width": 640, "height": 360,
+        "intrinsics": {"fx": 500.0, "fy": 500.0, "cx": 319.5, "cy": 179.5, "distortion": [0.0, 0.0, 0.0, 0.0, 0.0]},
+        "extrinsics": e, "correspondences": clicks});
+    let (s, cam) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/cameras"), entry)).await;
+    assert_eq!(s, 201, "{cam}");
+    assert!(cam["calibration"]["ground"].is_object(), "six ground clicks give a ground homography: {cam}");
+    let cid = cam["id"].as_str().unwrap().to_string();
+
+    // A person standing at (1, 2) on the ground: the box's bottom centre is their foot.
+    let foot = camera.project(&Point3::new(1.0, 2.0, 0.0)).unwrap();
+    let lines: Vec<String> = (0..40)
+        .map(|k| {
+            json!({"camera": "gate", "frame": k, "t": 1_765_000_000.0 + k as f64 * 0.1,
+                "detections": [{"bbox": [foot.x - 12.0, foot.y - 60.0, foot.x + 12.0, foot.y], "score": 0.97, "class": "person"}]})
+            .to_string()
+        })
+        .collect();
+    let (s, ack) = app.json(post(&cid, &lines)).await;
+    assert_eq!(s, 200, "{ack}");
+    let objects = common::wait_for("positions on the homography", std::time::Duration::from_secs(30), async || {
+        let (_, page) = app.json(request("GET", &format!("/api/v1/sites/{site}/objects?from=1765000000&to=1765000010"))).await;
+        let objects = page["objects"].as_array()?.clone();
+        (!objects.is_empty()).then_some(objects)
+    })
+    .await;
+    let (_, st) = app.json(request("GET", &format!("/api/v1/sites/{site}/pipeline"))).await;
+    assert_eq!(st["state"], "running", "{st}");
+    let oid = objects[0]["id"].as_str().unwrap();
+    let (_, track) = app.json(request("GET", &format!("/api/v1/objects/{oid}/trajectory"))).await;
+    let seen: Vec<&Value> = track["points"].as_array().unwrap().iter().filter(|p| !p["predicted"].as_bool().unwrap()).collect();
+    assert!(!seen.is_empty(), "{track}");
+    for p in seen {
+        assert_eq!(p["method"], "homography", "{p}");
+        assert!(p["map_version"].is_null(), "no map yet: {p}");
+        let xyz: Vec<f64> = p["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let off = ((xyz[0] - 1.0).powi(2) + (xyz[1] - 2.0).powi(2)).sqrt();
+        assert!(off < 0.3 && xyz[2].abs() < 0.1, "the person stands at (1, 2, 0), placed at {xyz:?}");
+    }
+    app.finish().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cameras_fall_back_on_their_homography_before_the_map_sqlite() {
+    homography_before_the_map(Backend::Sqlite).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cameras_fall_back_on_their_homography_before_the_map_postgres() {
+    homography_before_the_map(Backend::Postgres).await;
 }

@@ -133,6 +133,7 @@ pub fn spawn(
         emitted_until_us: None,
         fps: None,
         pending: Vec::new(),
+        fallback: false,
         status: status.clone(),
     };
     let flag = alive.clone();
@@ -187,6 +188,8 @@ struct Runner {
     emitted_until_us: Option<i64>,
     fps: Option<f64>,
     pending: Vec<IncomingFrame>,
+    /// No map yet, but every camera has a ground homography: fuse on those meanwhile.
+    fallback: bool,
     status: Arc<Mutex<RunnerStatus>>,
 }
 
@@ -256,6 +259,11 @@ impl Runner {
                 return Ok(());
             }
         };
+        if map.is_some() {
+            self.fallback = false;
+        } else if self.map.is_none() {
+            self.fallback = homography_fallback(&cameras);
+        }
         match &mut self.pipeline {
             Some(p) => {
                 if let Some(m) = &map
@@ -287,10 +295,13 @@ impl Runner {
     }
 
     fn start_when_ready(&mut self, cameras: &[LiveCamera]) -> Result<(), Stop> {
-        if self.map.is_none() {
+        if self.map.is_none() && !homography_fallback(cameras) {
             self.publish_status(
                 "waiting for a map",
-                Some("register the site's clouds so it has a map; frames are kept and fused once it exists".into()),
+                Some(
+                    "register the site's clouds so it has a map, or give every camera 4 or more ground correspondences (its ground homography is used until there is a map); frames are kept and fused once it can"
+                        .into(),
+                ),
             );
             return Ok(());
         }
@@ -307,7 +318,6 @@ impl Runner {
     }
 
     fn build_pipeline(&mut self, fps: f64) -> Option<SitePipeline> {
-        let map = self.map.as_ref()?;
         let mut config = PipelineConfig::new(Method::Raymarch, fps);
         config.latency = self.config.reorder_window;
         // One connection per camera keeps its frames in time order, and the log replays in time
@@ -319,7 +329,11 @@ impl Runner {
             .iter()
             .map(Slot::new)
             .collect();
-        match SitePipeline::new(setups.into_iter().map(|c| c.setup).collect(), Some(map.surface.clone()), config) {
+        if self.map.is_none() && !homography_fallback(&setups) {
+            return None;
+        }
+        let surface = self.map.as_ref().map(|m| m.surface.clone());
+        match SitePipeline::new(setups.into_iter().map(|c| c.setup).collect(), surface, config) {
             Ok(p) => Some(p),
             Err(e) => {
                 self.publish_status("waiting for cameras", Some(format!("cannot start the pipeline: {e}")));
@@ -382,7 +396,7 @@ impl Runner {
 
     /// One frame in: probes the frame rate until it is known, then fuses.
     fn accept(&mut self, f: IncomingFrame) -> Result<(), Stop> {
-        if self.map.is_none() {
+        if self.map.is_none() && !self.fallback {
             return Ok(()); // logged; fused by the replay once the map exists
         }
         if self.pipeline.is_none() {
@@ -501,6 +515,11 @@ impl Runner {
 }
 
 /// Cameras added, recalibrated or removed since the last look.
+/// Whether the site's cameras can be fused on their ground homographies (before there is a map).
+fn homography_fallback(cameras: &[LiveCamera]) -> bool {
+    !cameras.is_empty() && cameras.iter().all(|c| c.setup.homography.is_some())
+}
+
 fn sync_cameras(pipeline: &mut SitePipeline, slots: &mut Vec<Slot>, cameras: &[LiveCamera], site_id: &str) {
     let by_id: HashMap<&str, &LiveCamera> = cameras.iter().map(|c| (c.id.as_str(), c)).collect();
     for (index, slot) in slots.iter_mut().enumerate() {

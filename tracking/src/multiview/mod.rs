@@ -181,7 +181,15 @@ impl SitePipeline {
             return Err(TrackingError::Input(format!("fixed step {s} must be a positive number of seconds")));
         }
         match config.method {
-            Method::Raymarch if map.is_none() => return Err(TrackingError::Input("ray marching needs a site map".into())),
+            Method::Raymarch if map.is_none() => {
+                // Until the site has a map, cameras fall back on their ground homographies.
+                if let Some(c) = cameras.iter().find(|c| c.homography.is_none()) {
+                    return Err(TrackingError::Input(format!(
+                        "ray marching needs a site map, or a ground homography for every camera to fall back on until there is one (camera {:?} has none)",
+                        c.name
+                    )));
+                }
+            }
             Method::Homography => {
                 if let Some(c) = cameras.iter().find(|c| c.homography.is_none()) {
                     return Err(TrackingError::Input(format!("camera {:?} has no ground homography", c.name)));
@@ -240,7 +248,8 @@ impl SitePipeline {
         self.replace_camera(index, setup)
     }
 
-    /// Swaps the site map (a new map version) for the frames that follow.
+    /// Swaps the site map (a new map version) for the frames that follow; a ray-marching pipeline
+    /// started without one stops falling back on the homographies.
     pub fn set_map(&mut self, map: Arc<SurfaceMap>) {
         self.map = Some(map);
     }
@@ -423,6 +432,8 @@ impl SitePipeline {
             let ground = match (self.method, &self.map, &stage.setup.homography) {
                 (Method::Homography, _, Some(h)) => Ground::Homography(h),
                 (_, Some(m), _) => Ground::Map(m),
+                // Ray marching before the site has a map: the ground plane the clicks give.
+                (Method::Raymarch, None, Some(h)) => Ground::Homography(h),
                 _ => continue,
             };
             match backproject(&stage.setup.camera, ground, &obs, &self.backproject) {
