@@ -49,10 +49,16 @@ pub struct Report {
     pub recall_detectable: f64,
     /// True detections / all detections.
     pub precision: f64,
-    /// Stage timings, seconds.
+    /// Stage timings, seconds (printed on stderr; left out of the manifest, which is byte-stable).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub timings: Vec<(String, f64)>,
-    /// Total seconds.
+    /// Total seconds (likewise).
+    #[serde(skip_serializing_if = "is_zero")]
     pub total_seconds: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Incremental voxel-thinned union for `map.laz`.
