@@ -33,6 +33,39 @@ export function formatOrigin(origin) {
   return `origin ${degrees(origin.lat, 'N', 'S')}, ${degrees(origin.lon, 'E', 'W')}, h ${origin.h.toFixed(2)} m (WGS84)`;
 }
 
+/** Labels drawn whatever overlaps them: what the user asked for (a measurement) and the few cameras. */
+const ALWAYS = /st-label-(measure|camera)/;
+
+/**
+ * The labels to show when they would overlap: measurements and cameras always, then the others in
+ * the order given, each only if its box is clear of those already placed. A busy site otherwise
+ * buries its markers under unreadable stacks of ids; the marker of a thinned label is still drawn.
+ * Boxes are estimated from the text length (7 px per character, 16 px tall, anchored bottom-centre
+ * as the HUD places them) so thinning needs no layout pass.
+ */
+export function thinLabels(labels) {
+  const box = (l) => {
+    const w = 7 * String(l.text).length + 8;
+    return [l.x - w / 2, l.y - 16, l.x + w / 2, l.y];
+  };
+  const placed = [];
+  const kept = new Set();
+  const overlaps = (b) => placed.some((p) => b[0] < p[2] && p[0] < b[2] && b[1] < p[3] && p[1] < b[3]);
+  for (const l of labels) {
+    if (!ALWAYS.test(l.className || '')) continue;
+    placed.push(box(l));
+    kept.add(l);
+  }
+  for (const l of labels) {
+    if (kept.has(l)) continue;
+    const b = box(l);
+    if (overlaps(b)) continue;
+    placed.push(b);
+    kept.add(l);
+  }
+  return labels.filter((l) => kept.has(l));
+}
+
 export class Hud {
   /** `element`: a positioned element covering the canvas, or null for no HUD. */
   constructor(element) {

@@ -22,7 +22,7 @@ import { CameraSet } from './cameras.js';
 import { PointIndex } from './picking.js';
 import { HeightGrid } from './heightgrid.js';
 import { OrbitView, OrbitControls } from './orbit.js';
-import { Hud } from './hud.js';
+import { Hud, thinLabels } from './hud.js';
 import { cssColor } from './gl.js';
 
 export const DEFAULT_POINT_BUDGET = 3_000_000;
@@ -589,7 +589,7 @@ export class Viewer {
       if (!s || s[0] < -50 || s[1] < -20 || s[0] > m.width + 50 || s[1] > m.height + 40) continue;
       labels.push({ key: l.key, text: l.text, x: s[0] + dx, y: s[1] + dy - 6, color: l.color ? cssColor(l.color) : null, className: l.className });
     }
-    this.hud.setLabels(labels);
+    this.hud.setLabels(thinLabels(labels));
   }
 
   centreDepth(m) {
