@@ -1,8 +1,10 @@
 //! The browser viewer: every file of `web/`, embedded in the binary by `build.rs` so the server needs
 //! no files beside it and the page fetches nothing from a CDN. Plain ES modules, no build step.
 
+use std::borrow::Cow;
+
 use axum::extract::Path;
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::http::header;
 use axum::response::{IntoResponse, Response};
 
 include!(concat!(env!("OUT_DIR"), "/web_files.rs"));
@@ -27,33 +29,32 @@ fn web_dir() -> Option<&'static std::path::Path> {
     DIR.get_or_init(|| std::env::var_os("SITETWIN_WEB_DIR").map(std::path::PathBuf::from)).as_deref()
 }
 
-fn serve(path: &str) -> Response {
-    if let Some(dir) = web_dir() {
-        return match std::fs::read(dir.join(path)) {
-            Ok(bytes) => ([(header::CONTENT_TYPE, content_type(path)), (header::CACHE_CONTROL, "no-cache")], bytes).into_response(),
-            Err(_) => super::error::ApiError::not_found("no such file of the viewer").into_response(),
-        };
-    }
-    match WEB_FILES.iter().find(|(p, _)| *p == path) {
+/// The file at `path` (relative to `web/`), from `SITETWIN_WEB_DIR` or the embedded copy.
+async fn serve(path: &str) -> Response {
+    let bytes: Option<Cow<'static, [u8]>> = match web_dir() {
+        Some(dir) => tokio::fs::read(dir.join(path)).await.ok().map(Cow::Owned),
+        None => WEB_FILES.iter().find(|(p, _)| *p == path).map(|(_, b)| Cow::Borrowed(*b)),
+    };
+    match bytes {
         // no-cache: the browser revalidates, so a new server binary never runs with a stale module.
-        Some((_, bytes)) => (
-            [(header::CONTENT_TYPE, HeaderValue::from_static(content_type(path))), (header::CACHE_CONTROL, HeaderValue::from_static("no-cache"))],
-            *bytes,
-        )
-            .into_response(),
-        None => super::error::ApiError::not_found("no such file of the viewer").into_response(),
+        Some(bytes) => ([(header::CONTENT_TYPE, content_type(path)), (header::CACHE_CONTROL, "no-cache")], bytes).into_response(),
+        None => not_found(),
     }
 }
 
+fn not_found() -> Response {
+    super::error::ApiError::not_found("no such file of the viewer").into_response()
+}
+
 pub(super) async fn index() -> Response {
-    serve("index.html")
+    serve("index.html").await
 }
 
 pub(super) async fn file(Path(path): Path<String>) -> Response {
     if path.split('/').any(|part| part.is_empty() || part == "." || part == "..") {
-        return StatusCode::NOT_FOUND.into_response();
+        return not_found();
     }
-    serve(&path)
+    serve(&path).await
 }
 
 #[cfg(test)]
