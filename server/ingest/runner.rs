@@ -188,7 +188,8 @@ struct Runner {
     emitted_until_us: Option<i64>,
     fps: Option<f64>,
     pending: Vec<IncomingFrame>,
-    /// No map yet, but every camera has a ground homography: fuse on those meanwhile.
+    /// No map yet, but every camera has a ground homography: the pipeline may start on those. Once
+    /// it runs it keeps fusing (a camera added without ground clicks only places nothing).
     fallback: bool,
     status: Arc<Mutex<RunnerStatus>>,
 }
@@ -396,7 +397,7 @@ impl Runner {
 
     /// One frame in: probes the frame rate until it is known, then fuses.
     fn accept(&mut self, f: IncomingFrame) -> Result<(), Stop> {
-        if self.map.is_none() && !self.fallback {
+        if self.pipeline.is_none() && self.map.is_none() && !self.fallback {
             return Ok(()); // logged; fused by the replay once the map exists
         }
         if self.pipeline.is_none() {
@@ -514,12 +515,12 @@ impl Runner {
     }
 }
 
-/// Cameras added, recalibrated or removed since the last look.
 /// Whether the site's cameras can be fused on their ground homographies (before there is a map).
 fn homography_fallback(cameras: &[LiveCamera]) -> bool {
     !cameras.is_empty() && cameras.iter().all(|c| c.setup.homography.is_some())
 }
 
+/// Cameras added, recalibrated or removed since the last look.
 fn sync_cameras(pipeline: &mut SitePipeline, slots: &mut Vec<Slot>, cameras: &[LiveCamera], site_id: &str) {
     let by_id: HashMap<&str, &LiveCamera> = cameras.iter().map(|c| (c.id.as_str(), c)).collect();
     for (index, slot) in slots.iter_mut().enumerate() {
