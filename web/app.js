@@ -52,7 +52,14 @@ const panels = {
 // The token dialog: shown on the first 401, resolved when a token that the server accepts is entered.
 const dialog = document.getElementById('token-dialog');
 let tokenWanted = null;
-api.onUnauthorized = () => { if (!dialog.open) dialog.showModal(); };
+// A 401 after the page is up (the token was revoked, or expired with the tab): ask again, then
+// start over with the new one. During boot, listSites asks itself.
+let booted = false;
+api.onUnauthorized = () => {
+  if (!booted) return;
+  api.setToken('');
+  askForToken('the server no longer accepts the token').then(() => location.reload());
+};
 
 function askForToken(reason) {
   if (!tokenWanted) {
@@ -122,6 +129,7 @@ async function boot() {
     if (next && next !== current) openSite(next).catch((e) => status(e.message));
   });
   await openSite(site);
+  booted = true;
   $status.className = 'muted';
   $status.textContent = '';
 }

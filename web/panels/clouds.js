@@ -224,9 +224,8 @@ function uniqueName(fileName, clouds) {
 }
 
 /** The job's stage table, thresholds table and verdict. */
-function resultTable(result) {
-  if (!result) return el('p', { class: 'muted' }, 'no result');
-  const r = result;
+function resultTable(r) {
+  if (!r) return el('p', { class: 'muted' }, 'no result');
   const parts = [];
   if (r.status !== undefined) parts.push(el('p', {}, `status ${JSON.stringify(r.status)}, ${r.converged ? 'converged' : 'not converged'}, voxel ${Number(r.voxel).toFixed(3)} m`));
   if (Array.isArray(r.stages)) {
@@ -241,6 +240,6 @@ function resultTable(result) {
       el('tbody', {}, ...Object.keys(r.fitness).map((k) => el('tr', {}, el('td', {}, k), el('td', {}, r.fitness[k].toFixed(4)),
         el('td', {}, (r.inlier_rmse?.[k] ?? NaN).toFixed(4)))))));
   }
-  if (parts.length === 0) parts.push(el('pre', {}, JSON.stringify(result, null, 1).slice(0, 2000)));
+  if (parts.length === 0) parts.push(el('pre', {}, JSON.stringify(r, null, 1).slice(0, 2000)));
   return el('div', {}, ...parts);
 }

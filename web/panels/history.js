@@ -52,6 +52,7 @@ export class HistoryPanel {
     this.site = null;
     this.tracks = []; // [{id, class, t: Float64Array, points: [PositionJson]}]
     this.range = null;
+    this.summary = ''; // what the loaded range holds, for the time line
     this.playing = false;
     this.$from = document.getElementById('history-from');
     this.$to = document.getElementById('history-to');
@@ -160,7 +161,7 @@ export class HistoryPanel {
     this.setLoaded(true);
     this.state.mode = 'history';
     this.viewer.clearTrails();
-    this.$time.dataset.summary = `${tracks.length} objects, ${count.toLocaleString()} positions`;
+    this.summary = `${tracks.length} objects, ${count.toLocaleString()} positions`;
     this.seek(from);
   }
 
@@ -181,7 +182,7 @@ export class HistoryPanel {
 
   setLoaded(loaded) {
     for (const b of [this.$slider, this.$play, this.$live, this.$geojson, this.$mfjson]) b.disabled = !loaded;
-    if (!loaded) this.$time.dataset.summary = '';
+    if (!loaded) this.summary = '';
   }
 
   /** Shows every loaded object at its stored position at `t`. */
@@ -197,7 +198,7 @@ export class HistoryPanel {
     this.state.history = { t, objects: shown.length };
     this.viewer.setObjects(shown);
     this.$time.className = 'muted';
-    this.$time.textContent = `${utcText(t)} UTC · ${shown.length} shown · ${this.$time.dataset.summary}`;
+    this.$time.textContent = `${utcText(t)} UTC · ${shown.length} shown · ${this.summary}`;
   }
 
   play() {
