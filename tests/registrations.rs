@@ -7,6 +7,7 @@ mod common;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use common::ws::serve;
 use common::{TestApp, json_request, request};
 use futures_util::StreamExt;
 use nalgebra::{Matrix4, Point3};
@@ -72,16 +73,6 @@ fn processes_mentioning(needle: &str) -> usize {
         .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
         .filter(|c| String::from_utf8_lossy(c).contains(needle))
         .count()
-}
-
-async fn serve(app: &TestApp) -> std::net::SocketAddr {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let router = sitetwin::api::app(app.state.clone());
-    tokio::spawn(async move {
-        let _ = axum::serve(listener, router).await;
-    });
-    addr
 }
 
 /// A slow job holds the only worker; a second job is watched on the websocket from `queued`; the

@@ -62,10 +62,7 @@ fn browser_tools() -> Result<(PathBuf, PathBuf), String> {
 
 /// Serves `state` on a loopback port; returns its URL.
 async fn serve(state: sitetwin::api::AppState) -> String {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(async move { axum::serve(listener, sitetwin::api::app(state)).await.unwrap() });
-    format!("http://{addr}")
+    format!("http://{}", common::ws::serve_state(state).await)
 }
 
 /// The site through the API: origin, the UAV cloud, a map built from it, the cameras as posed.

@@ -18,9 +18,14 @@ pub const PATIENCE: Duration = Duration::from_secs(10);
 
 /// Serves the app on 127.0.0.1:0; returns the address.
 pub async fn serve(app: &TestApp) -> std::net::SocketAddr {
+    serve_state(app.state.clone()).await
+}
+
+/// Serves `state` (e.g. a test app's state with other settings) on a loopback port.
+pub async fn serve_state(state: sitetwin::api::AppState) -> std::net::SocketAddr {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let router = sitetwin::api::app(app.state.clone());
+    let router = sitetwin::api::app(state);
     tokio::spawn(async move { axum::serve(listener, router).await.unwrap() });
     addr
 }
