@@ -44,6 +44,7 @@ pub mod foot;
 pub mod fusion;
 pub mod gmc;
 pub mod homography;
+pub mod image;
 pub mod io;
 pub mod kalman;
 pub mod matching;
