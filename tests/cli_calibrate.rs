@@ -37,7 +37,7 @@ fn clicks(cam: &Camera, flat: bool) -> Vec<Correspondence> {
 
 fn record(id: &str, extrinsics: Option<Extrinsics>, correspondences: Vec<Correspondence>) -> CameraRecord {
     let cam = truth();
-    CameraRecord { id: id.into(), width: 1920, height: 1080, intrinsics: cam.intrinsics, extrinsics, correspondences }
+    CameraRecord { id: id.into(), width: 1920, height: 1080, intrinsics: cam.intrinsics, extrinsics, correspondences, video: None }
 }
 
 fn run(args: &[&str]) -> Output {

@@ -71,7 +71,7 @@ pub fn cameras(scene: &Scene, count: usize, width: u32, height: u32, click_px: f
         if corr.len() < 6 {
             return Err(format!("camera {k}: only {} correspondences found", corr.len()));
         }
-        let record = CameraRecord { id: format!("cam{k}"), width, height, intrinsics: intr, extrinsics: Some(extr), correspondences: corr };
+        let record = CameraRecord { id: format!("cam{k}"), width, height, intrinsics: intr, extrinsics: Some(extr), correspondences: corr, video: None };
         out.push(CctvCamera { record, camera, ground_correspondences: ground });
     }
     Ok(out)

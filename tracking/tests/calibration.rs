@@ -179,7 +179,7 @@ fn record_errors_name_the_camera() {
     let k = hd_intrinsics();
     let cam = camera(1920, 1080, k);
     let corr = exact_correspondences(&cam, 3, true, 1);
-    let record = CameraRecord { id: "north-pole".into(), width: 1920, height: 1080, intrinsics: k, extrinsics: None, correspondences: corr };
+    let record = CameraRecord { id: "north-pole".into(), width: 1920, height: 1080, intrinsics: k, extrinsics: None, correspondences: corr, video: None };
     let e = calibrate_record(&record, &opts()).unwrap_err().to_string();
     assert!(e.starts_with("camera \"north-pole\": "), "{e}");
 }

@@ -12,5 +12,5 @@ pub mod file;
 pub mod model;
 
 pub use distortion::Distortion;
-pub use file::{CameraRecord, CamerasFile, Correspondence};
+pub use file::{CameraRecord, CamerasFile, Correspondence, VideoSettings};
 pub use model::{Camera, Extrinsics, Intrinsics};

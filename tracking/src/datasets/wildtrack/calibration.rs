@@ -37,6 +37,7 @@ fn read_camera(dir: &Path, name: &str) -> Result<CameraRecord> {
         intrinsics: Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5], distortion: Distortion::none() },
         extrinsics: Some(Extrinsics::new(&r, &t)),
         correspondences: Vec::new(),
+        video: None,
     };
     if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
         return Err(TrackingError::Input(format!("{intr_name}: camera_matrix {k:?} is not [fx 0 cx; 0 fy cy; 0 0 1]")));
