@@ -146,6 +146,16 @@ impl GrayImage {
         &self.data
     }
 
+    /// The bytes, writable (the size cannot change through this).
+    pub fn as_bytes_mut(&mut self) -> &mut [u8] {
+        &mut self.data
+    }
+
+    /// The buffer, given back (so a per-frame stage can reuse its allocation).
+    pub fn into_bytes(self) -> Vec<u8> {
+        self.data
+    }
+
     /// The value at column `x`, row `y` (panics outside the image).
     pub fn get(&self, x: u32, y: u32) -> u8 {
         self.data[y as usize * self.width as usize + x as usize]

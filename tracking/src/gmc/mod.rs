@@ -1,10 +1,22 @@
 //! Camera motion compensation as BoT-SORT applies it: a per-frame 2×3 affine `[R | t]` (from the
 //! previous frame's pixels to the current one's) warps every track state before association.
 //!
-//! The affine is supplied from outside (image-based estimation belongs to video ingest). As in
-//! BoT-SORT, `R` is applied blockwise to all four `(x, y)`-like pairs of the state —
+//! The affine comes from the video: [`sparse_flow::SparseFlow`] measures it from consecutive frames
+//! (BoT-SORT's `sparseOptFlow`: [`corners`] → [`pyramid`] → [`lucas_kanade`] → [`partial_affine`]);
+//! the server's video ingest runs it next to the detector and hands it on in
+//! [`crate::io::FrameDetections::motion`] (JSONL `"motion"`), so recorded detection files replay
+//! with the same compensation. As in BoT-SORT, `R` is applied blockwise to all four `(x, y)`-like pairs of the state —
 //! `(cx, cy)`, `(w, h)`, `(vcx, vcy)`, `(vw, vh)` — and `t` only to the centre; the covariance becomes
 //! `R₈ P R₈ᵀ` with `R₈ = I₄ ⊗ R`.
+
+mod border;
+pub mod corners;
+pub mod lucas_kanade;
+pub mod partial_affine;
+pub mod pyramid;
+pub mod sparse_flow;
+
+pub use sparse_flow::{SparseFlow, SparseFlowConfig};
 
 use crate::kalman::{Covariance, Mean};
 
@@ -15,6 +27,12 @@ pub struct Affine2(pub [[f64; 3]; 2]);
 impl Affine2 {
     /// The identity (no camera motion).
     pub const IDENTITY: Affine2 = Affine2([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+
+    /// Where the affine takes pixel `(x, y)`.
+    pub fn map(&self, x: f64, y: f64) -> (f64, f64) {
+        let m = &self.0;
+        (m[0][0] * x + m[0][1] * y + m[0][2], m[1][0] * x + m[1][1] * y + m[1][2])
+    }
 
     /// Warps a Kalman state in place.
     pub fn apply(&self, mean: &mut Mean, cov: &mut Covariance) {

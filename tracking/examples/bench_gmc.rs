@@ -1,0 +1,65 @@
+//! Speed of image-based camera-motion estimation (`gmc::SparseFlow::estimate`) on 1920×1080 grey
+//! frames, single-threaded, default settings (downscale 2, 1000 corners, LK 21×21 × 4 levels):
+//! `cargo run --release -p sitetwin-tracking --example bench_gmc [frames]`. Prints the median and
+//! the slowest ms/frame, and the estimated shift (the frames pan 3.4 px right, 1.3 px up per frame)
+//! so a fast but wrong run is visible.
+
+use std::time::Instant;
+
+use sitetwin_tracking::gmc::SparseFlow;
+use sitetwin_tracking::image::GrayImage;
+
+fn hash(i: i64, j: i64, seed: u64) -> f64 {
+    let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
+    z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 32)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z >> 11) as f64) / (1u64 << 53) as f64
+}
+
+fn noise(x: f64, y: f64, cell: f64, seed: u64) -> f64 {
+    let (gx, gy) = (x / cell, y / cell);
+    let (i, j) = (gx.floor(), gy.floor());
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (a, b) = (s(gx - i), s(gy - j));
+    let (i, j) = (i as i64, j as i64);
+    let top = hash(i, j, seed) * (1.0 - a) + hash(i + 1, j, seed) * a;
+    let bottom = hash(i, j + 1, seed) * (1.0 - a) + hash(i + 1, j + 1, seed) * a;
+    top * (1.0 - b) + bottom * b
+}
+
+/// The textured scene seen with the camera shifted by `(dx, dy)`.
+fn frame(dx: f64, dy: f64) -> GrayImage {
+    let (w, h) = (1920u32, 1080u32);
+    let px = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x as f64 - dx, y as f64 - dy)))
+        .map(|(x, y)| (40.0 + 120.0 * noise(x, y, 40.0, 1) + 60.0 * noise(x, y, 14.0, 2) + 25.0 * noise(x, y, 6.0, 3)).round() as u8)
+        .collect();
+    GrayImage::new(w, h, px).expect("sized for 1920×1080")
+}
+
+fn main() {
+    let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(40);
+    let frames: Vec<GrayImage> = (0..8).map(|k| frame(3.4 * k as f64, -1.3 * k as f64)).collect();
+    let mut flow = SparseFlow::default();
+    flow.estimate(&frames[0], &[]);
+    let mut times = Vec::with_capacity(n);
+    let mut last = None;
+    for k in 1..=n {
+        // Back and forth through the frames so consecutive ones always differ by one pan step.
+        let i = {
+            let p = k % 14;
+            if p < 8 { p } else { 14 - p }
+        };
+        let t0 = Instant::now();
+        let m = flow.estimate(&frames[i], &[]);
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        last = Some(m);
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    println!(
+        "SparseFlow::estimate 1920×1080: median {median:.2} ms/frame, slowest {:.2} ms, {n} frames; last estimate {:?}",
+        times[times.len() - 1],
+        last.map(|m| m.0)
+    );
+}

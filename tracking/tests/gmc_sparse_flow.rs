@@ -1,0 +1,222 @@
+//! Image-based camera-motion estimation (`gmc::SparseFlow`) on synthetic frames with a known
+//! motion: a smooth random texture (value noise — continuous, so a warped frame is rendered exactly
+//! rather than resampled) moved by a shift, a rotation about an off-centre point, a zoom. The bar
+//! is issue #9's: the estimate maps every point of a grid within 0.5 px of the true motion. Then
+//! an independently moving object (masked by its detection box, and not), degenerate frames, and
+//! the tracker keeping ids under a pan measured from the pixels.
+
+use sitetwin_tracking::gmc::SparseFlow;
+use sitetwin_tracking::image::GrayImage;
+use sitetwin_tracking::{Affine2, BBox, Detection, Lifecycle, Tracker, TrackerConfig};
+
+const W: u32 = 640;
+const H: u32 = 360;
+
+fn hash(i: i64, j: i64, seed: u64) -> f64 {
+    let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
+    z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 32)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z >> 11) as f64) / (1u64 << 53) as f64
+}
+
+/// Value noise in [0, 1): hashed lattice values `cell` px apart, smoothstep-interpolated.
+fn noise(x: f64, y: f64, cell: f64, seed: u64) -> f64 {
+    let (gx, gy) = (x / cell, y / cell);
+    let (i, j) = (gx.floor(), gy.floor());
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (a, b) = (s(gx - i), s(gy - j));
+    let (i, j) = (i as i64, j as i64);
+    let top = hash(i, j, seed) * (1.0 - a) + hash(i + 1, j, seed) * a;
+    let bottom = hash(i, j + 1, seed) * (1.0 - a) + hash(i + 1, j + 1, seed) * a;
+    top * (1.0 - b) + bottom * b
+}
+
+/// The static scene: grey levels as a continuous function of scene coordinates.
+fn scene(x: f64, y: f64) -> f64 {
+    40.0 + 120.0 * noise(x, y, 23.0, 1) + 60.0 * noise(x, y, 9.0, 2) + 25.0 * noise(x, y, 4.0, 3)
+}
+
+/// The bright, sharp-textured object (a hi-vis vest, a machine): much higher contrast than the scene.
+fn object(x: f64, y: f64) -> f64 {
+    if noise(x, y, 5.0, 7) > 0.5 { 255.0 } else { 90.0 }
+}
+
+/// A frame seeing the scene through `camera` (scene → image): pixel `p` shows `camera⁻¹ p`.
+/// `object` optionally paints the object: its box in this frame and where that box's top-left
+/// corner is in object coordinates.
+fn render(camera: &Affine2, object_at: Option<(BBox, (f64, f64))>) -> GrayImage {
+    let m = camera.0;
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let inv = |u: f64, v: f64| {
+        let (u, v) = (u - m[0][2], v - m[1][2]);
+        ((m[1][1] * u - m[0][1] * v) / det, (-m[1][0] * u + m[0][0] * v) / det)
+    };
+    let mut px = Vec::with_capacity((W * H) as usize);
+    for v in 0..H {
+        for u in 0..W {
+            let (u, v) = (u as f64, v as f64);
+            let value = match object_at {
+                Some((b, (ox, oy))) if u >= b.x1 && u < b.x2 && v >= b.y1 && v < b.y2 => object(u - b.x1 + ox, v - b.y1 + oy),
+                _ => {
+                    let (x, y) = inv(u, v);
+                    scene(x, y)
+                }
+            };
+            px.push(value.round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    GrayImage::new(W, H, px).unwrap()
+}
+
+fn compose(a: &Affine2, b: &Affine2) -> Affine2 {
+    // a ∘ b
+    let (a, b) = (a.0, b.0);
+    let r = |i: usize, j: usize| a[i][0] * b[0][j] + a[i][1] * b[1][j];
+    Affine2([
+        [r(0, 0), r(0, 1), a[0][0] * b[0][2] + a[0][1] * b[1][2] + a[0][2]],
+        [r(1, 0), r(1, 1), a[1][0] * b[0][2] + a[1][1] * b[1][2] + a[1][2]],
+    ])
+}
+
+/// Rotation by `deg` and zoom by `scale` about `(cx, cy)`, then a shift.
+fn about(deg: f64, scale: f64, (cx, cy): (f64, f64), (tx, ty): (f64, f64)) -> Affine2 {
+    let (s, c) = deg.to_radians().sin_cos();
+    let (a, b) = (scale * c, scale * s);
+    Affine2([[a, -b, cx - a * cx + b * cy + tx], [b, a, cy - b * cx - a * cy + ty]])
+}
+
+/// Largest distance between where `est` and `truth` take a 12×7 grid over the frame.
+fn grid_error(est: &Affine2, truth: &Affine2) -> f64 {
+    let mut worst: f64 = 0.0;
+    for i in 0..12 {
+        for j in 0..7 {
+            let (x, y) = (i as f64 * (W - 1) as f64 / 11.0, j as f64 * (H - 1) as f64 / 6.0);
+            let (a, b) = (est.map(x, y), truth.map(x, y));
+            worst = worst.max((a.0 - b.0).hypot(a.1 - b.1));
+        }
+    }
+    worst
+}
+
+/// Estimates the motion between two renders of the scene, first frame at `base`.
+fn estimate_between(base: &Affine2, motion: &Affine2) -> Affine2 {
+    let mut flow = SparseFlow::default();
+    assert_eq!(flow.estimate(&render(base, None), &[]), Affine2::IDENTITY, "the first frame has nothing to compare with");
+    flow.estimate(&render(&compose(motion, base), None), &[])
+}
+
+#[test]
+fn shifts_rotations_and_zooms_are_measured_within_half_a_pixel() {
+    let base = Affine2::IDENTITY;
+    let cases = [
+        ("sub-pixel shift", about(0.0, 1.0, (0.0, 0.0), (0.4, -0.25))),
+        ("shift", about(0.0, 1.0, (0.0, 0.0), (7.3, -3.6))),
+        ("large shift", about(0.0, 1.0, (0.0, 0.0), (-24.6, 11.2))),
+        ("1.5° about (180, 100) + shift", about(1.5, 1.0, (180.0, 100.0), (3.2, -1.7))),
+        ("−1° about (500, 300)", about(-1.0, 1.0, (500.0, 300.0), (0.0, 0.0))),
+        ("zoom 1.015 about (400, 150) + shift", about(0.0, 1.015, (400.0, 150.0), (-2.5, 1.25))),
+        ("zoom 0.99, 0.8°, shift", about(0.8, 0.99, (250.0, 220.0), (5.0, 2.0))),
+    ];
+    for (name, truth) in cases {
+        let est = estimate_between(&base, &truth);
+        let err = grid_error(&est, &truth);
+        println!("{name}: worst grid error {err:.3} px, estimate {:?}", est.0);
+        assert!(err < 0.5, "{name}: worst grid error {err:.3} px (estimate {:?}, truth {:?})", est.0, truth.0);
+    }
+}
+
+#[test]
+fn identical_frames_give_the_identity() {
+    let mut flow = SparseFlow::default();
+    let frame = render(&Affine2::IDENTITY, None);
+    flow.estimate(&frame, &[]);
+    let est = flow.estimate(&frame, &[]);
+    let err = grid_error(&est, &Affine2::IDENTITY);
+    assert!(err < 0.02, "identical frames moved by up to {err} px: {:?}", est.0);
+}
+
+#[test]
+fn an_object_moving_on_its_own_is_masked_out_by_its_detection_box() {
+    let camera = about(0.0, 1.0, (0.0, 0.0), (4.0, -2.0));
+    // A large (200×150) object that moves (+4, +3) px relative to the scene: with the camera's
+    // (4, −2) its image moves (8, 1). Its contrast dwarfs the scene's, so unmasked it gets the
+    // strongest corners, and its motion is close enough to the camera's to pass as inliers.
+    let box0 = BBox { x1: 220.0, y1: 110.0, x2: 420.0, y2: 260.0 };
+    let box1 = BBox { x1: box0.x1 + 8.0, y1: box0.y1 + 1.0, x2: box0.x2 + 8.0, y2: box0.y2 + 1.0 };
+    let f0 = render(&Affine2::IDENTITY, Some((box0, (0.0, 0.0))));
+    let f1 = render(&camera, Some((box1, (0.0, 0.0))));
+    let mut masked = SparseFlow::default();
+    masked.estimate(&f0, &[box0]);
+    let with_mask = grid_error(&masked.estimate(&f1, &[box1]), &camera);
+    let mut unmasked = SparseFlow::default();
+    unmasked.estimate(&f0, &[]);
+    let without_mask = grid_error(&unmasked.estimate(&f1, &[]), &camera);
+    println!("worst grid error with the box masked {with_mask:.3} px, without {without_mask:.3} px");
+    assert!(with_mask < 0.5, "masked: {with_mask} px");
+    assert!(without_mask > 1.0 && without_mask > 4.0 * with_mask, "the object should pull the unmasked estimate off: {without_mask} px");
+}
+
+#[test]
+fn degenerate_frames_give_the_identity_without_panicking() {
+    let mut flow = SparseFlow::default();
+    let flat = GrayImage::new(W, H, vec![117; (W * H) as usize]).unwrap();
+    for _ in 0..3 {
+        assert_eq!(flow.estimate(&flat, &[]), Affine2::IDENTITY);
+    }
+    let tiny = GrayImage::new(1, 1, vec![3]).unwrap();
+    for _ in 0..3 {
+        assert_eq!(flow.estimate(&tiny, &[BBox { x1: -5.0, y1: -5.0, x2: 5.0, y2: 5.0 }]), Affine2::IDENTITY);
+    }
+    let empty = GrayImage::new(0, 0, Vec::new()).unwrap();
+    assert_eq!(flow.estimate(&empty, &[]), Affine2::IDENTITY);
+    // Boxes anywhere, even absurd ones, only mask.
+    let weird = [BBox { x1: f64::NAN, y1: 0.0, x2: 1e300, y2: -1e300 }, BBox { x1: -1e9, y1: -1e9, x2: 1e9, y2: 1e9 }];
+    flow.estimate(&render(&Affine2::IDENTITY, None), &weird);
+    assert_eq!(flow.estimate(&render(&Affine2::IDENTITY, None), &weird), Affine2::IDENTITY, "no corners outside a box covering everything");
+}
+
+#[test]
+fn a_size_change_re_seeds_and_the_next_frame_is_measured_again() {
+    let mut flow = SparseFlow::default();
+    flow.estimate(&render(&Affine2::IDENTITY, None), &[]);
+    // The camera reconnects at half the resolution.
+    let half = |img: &GrayImage| {
+        let px = (0..H / 2).flat_map(|y| (0..W / 2).map(move |x| (x, y))).map(|(x, y)| img.get(2 * x, 2 * y)).collect();
+        GrayImage::new(W / 2, H / 2, px).unwrap()
+    };
+    assert_eq!(flow.estimate(&half(&render(&Affine2::IDENTITY, None)), &[]), Affine2::IDENTITY);
+    let est = flow.estimate(&half(&render(&about(0.0, 1.0, (0.0, 0.0), (6.0, 3.0)), None)), &[]);
+    // At half resolution the scene's (6, 3) is (3, 1.5).
+    let (dx, dy) = est.map(100.0, 80.0);
+    assert!((dx - 103.0).abs() < 0.5 && (dy - 81.5).abs() < 0.5, "after the size change: {:?}", est.0);
+}
+
+#[test]
+fn a_tracker_fed_the_measured_pan_keeps_its_ids() {
+    // The camera pans 45 px per frame over a static scene with three standing workers (40 px
+    // wide boxes): without compensation consecutive boxes of one worker never overlap.
+    let workers = [(120.0, 150.0), (300.0, 120.0), (470.0, 170.0)];
+    let cfg = TrackerConfig::paper();
+    let mut with = Tracker::new(cfg.clone(), 30.0).unwrap();
+    let mut without = Tracker::new(cfg, 30.0).unwrap();
+    let mut flow = SparseFlow::default();
+    for k in 0..6 {
+        let pan = -45.0 * k as f64 + 90.0;
+        let camera = about(0.0, 1.0, (0.0, 0.0), (pan, 0.0));
+        let boxes: Vec<BBox> = workers.iter().map(|&(x, y)| BBox::from_tlwh(x + pan, y, 40.0, 100.0)).collect();
+        let motion = flow.estimate(&render(&camera, None), &boxes);
+        if k > 0 {
+            assert!(grid_error(&motion, &about(0.0, 1.0, (0.0, 0.0), (-45.0, 0.0))) < 0.5, "frame {k}: {:?}", motion.0);
+        }
+        let dets: Vec<Detection> = boxes.iter().map(|&b| Detection::new(b, 0.95)).collect();
+        with.update(&dets, (k > 0).then_some(&motion)).unwrap();
+        without.update(&dets, None).unwrap();
+    }
+    let ids = |t: &Tracker| {
+        let mut v: Vec<u64> = t.tracks().filter(|t| t.state() != Lifecycle::Removed).map(|t| t.id()).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(ids(&with), vec![1, 2, 3]);
+    assert!(without.tracks().count() > 3, "without compensation the pan should break the tracks");
+}
