@@ -1,8 +1,10 @@
 //! Speed of image-based camera-motion estimation (`gmc::SparseFlow::estimate`) on 1920×1080 grey
 //! frames, single-threaded, default settings (downscale 2, 1000 corners, LK 21×21 × 4 levels):
 //! `cargo run --release -p sitetwin-tracking --example bench_gmc [frames]`. Prints the median and
-//! the slowest ms/frame, and the estimated shift (the frames pan 3.4 px right, 1.3 px up per frame)
-//! so a fast but wrong run is visible.
+//! the slowest ms/frame, wall clock and — on Linux, from `/proc/thread-self/schedstat` — time this
+//! thread actually ran (on a shared build machine the wall clock mostly measures the neighbours),
+//! and the estimated shift (the frames pan 3.4 px right, 1.3 px up per frame) so a fast but wrong
+//! run is visible.
 
 use std::time::Instant;
 
@@ -37,12 +39,23 @@ fn frame(dx: f64, dy: f64) -> GrayImage {
     GrayImage::new(w, h, px).expect("sized for 1920×1080")
 }
 
+/// Nanoseconds this thread has run on a CPU, when the kernel says.
+fn cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
+}
+
+fn median_and_max(mut v: Vec<f64>) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[v.len() - 1])
+}
+
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(40);
     let frames: Vec<GrayImage> = (0..8).map(|k| frame(3.4 * k as f64, -1.3 * k as f64)).collect();
     let mut flow = SparseFlow::default();
     flow.estimate(&frames[0], &[]);
     let mut times = Vec::with_capacity(n);
+    let mut cpu_times = Vec::with_capacity(n);
     let mut last = None;
     for k in 1..=n {
         // Back and forth through the frames so consecutive ones always differ by one pan step.
@@ -50,16 +63,21 @@ fn main() {
             let p = k % 14;
             if p < 8 { p } else { 14 - p }
         };
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), cpu_ns());
         let m = flow.estimate(&frames[i], &[]);
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        if let (Some(a), Some(b)) = (c0, cpu_ns()) {
+            cpu_times.push((b - a) as f64 / 1e6);
+        }
         last = Some(m);
     }
-    times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
-    println!(
-        "SparseFlow::estimate 1920×1080: median {median:.2} ms/frame, slowest {:.2} ms, {n} frames; last estimate {:?}",
-        times[times.len() - 1],
-        last.map(|m| m.0)
-    );
+    let (median, slowest) = median_and_max(times);
+    let cpu = if cpu_times.len() == n {
+        let (m, s) = median_and_max(cpu_times);
+        format!("; on-CPU median {m:.2} ms, slowest {s:.2} ms")
+    } else {
+        String::new()
+    };
+    println!("SparseFlow::estimate 1920×1080, {n} frames: wall median {median:.2} ms/frame, slowest {slowest:.2} ms{cpu}");
+    println!("last estimate {:?}", last.map(|m| m.0));
 }

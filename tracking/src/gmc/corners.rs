@@ -21,7 +21,7 @@ pub struct CornerConfig {
     pub max_corners: usize,
     /// A corner's score must exceed this fraction of the best score in the mask. Default 0.01.
     pub quality_level: f32,
-    /// Kept corners are at least this many pixels apart (below 1: no spacing rule). Default 1.
+    /// Kept corners are at least this many pixels apart (1 or less: no spacing rule). Default 1.
     pub min_distance: f32,
 }
 
@@ -54,8 +54,8 @@ impl CornerDetector {
     pub fn min_eigen_values(&mut self, img: &GrayImage) -> &[f32] {
         let (w, h) = (img.width() as usize, img.height() as usize);
         let n = w * h;
+        // Every element is written below, so a buffer of the right size is not cleared first.
         for v in [&mut self.dx, &mut self.dy, &mut self.row_xx, &mut self.row_xy, &mut self.row_yy, &mut self.score] {
-            v.clear();
             v.resize(n, 0.0);
         }
         if n == 0 {
@@ -67,41 +67,70 @@ impl CornerDetector {
         for y in 0..h {
             let (up, down) = (reflect_101(y as isize - 1, h) * w, reflect_101(y as isize + 1, h) * w);
             let mid = y * w;
-            for x in 0..w {
-                let (l, r) = if x > 0 && x + 1 < w { (x - 1, x + 1) } else { (side(x, -1), side(x, 1)) };
-                let p = |row: usize, col: usize| px[row + col] as f32;
-                let gx = (p(up, r) - p(up, l)) + 2.0 * (p(mid, r) - p(mid, l)) + (p(down, r) - p(down, l));
-                let gy = (p(down, l) - p(up, l)) + 2.0 * (p(down, x) - p(up, x)) + (p(down, r) - p(up, r));
-                self.dx[mid + x] = gx * scale;
-                self.dy[mid + x] = gy * scale;
+            let (ru, rm, rd) = (&px[up..up + w], &px[mid..mid + w], &px[down..down + w]);
+            let (dx, dy) = (&mut self.dx[mid..mid + w], &mut self.dy[mid..mid + w]);
+            let p = |r: &[u8], c: usize| r[c] as f32;
+            let mut gradient = |x: usize, l: usize, r: usize| {
+                let gx = (p(ru, r) - p(ru, l)) + 2.0 * (p(rm, r) - p(rm, l)) + (p(rd, r) - p(rd, l));
+                let gy = (p(rd, l) - p(ru, l)) + 2.0 * (p(rd, x) - p(ru, x)) + (p(rd, r) - p(ru, r));
+                dx[x] = gx * scale;
+                dy[x] = gy * scale;
+            };
+            gradient(0, side(0, -1), side(0, 1));
+            if w > 1 {
+                gradient(w - 1, side(w - 1, -1), side(w - 1, 1));
+            }
+            // The interior in equal-length slices: no bounds checks, so the loop vectorises.
+            if w > 2 {
+                let m = w - 2;
+                let (ul, uc, ur) = (&ru[..m], &ru[1..m + 1], &ru[2..]);
+                let (ml, mr) = (&rm[..m], &rm[2..]);
+                let (dl, dc, dr) = (&rd[..m], &rd[1..m + 1], &rd[2..]);
+                let (ox, oy) = (&mut dx[1..m + 1], &mut dy[1..m + 1]);
+                let f = |v: u8| v as f32;
+                for k in 0..m {
+                    ox[k] = ((f(ur[k]) - f(ul[k])) + 2.0 * (f(mr[k]) - f(ml[k])) + (f(dr[k]) - f(dl[k]))) * scale;
+                    oy[k] = ((f(dl[k]) - f(ul[k])) + 2.0 * (f(dc[k]) - f(uc[k])) + (f(dr[k]) - f(ur[k]))) * scale;
+                }
             }
         }
         // Box sums along rows, then along columns, both reflect-101 like OpenCV's boxFilter.
         for y in 0..h {
             let row = y * w;
-            for x in 0..w {
-                let (l, r) = if x > 0 && x + 1 < w { (x - 1, x + 1) } else { (side(x, -1), side(x, 1)) };
-                let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
-                for c in [l, x, r] {
-                    let (gx, gy) = (self.dx[row + c], self.dy[row + c]);
-                    xx += gx * gx;
-                    xy += gx * gy;
-                    yy += gy * gy;
+            let (dx, dy) = (&self.dx[row..row + w], &self.dy[row..row + w]);
+            let (xx, xy, yy) = (&mut self.row_xx[row..row + w], &mut self.row_xy[row..row + w], &mut self.row_yy[row..row + w]);
+            let mut sums = |x: usize, l: usize, r: usize| {
+                xx[x] = dx[l] * dx[l] + dx[x] * dx[x] + dx[r] * dx[r];
+                xy[x] = dx[l] * dy[l] + dx[x] * dy[x] + dx[r] * dy[r];
+                yy[x] = dy[l] * dy[l] + dy[x] * dy[x] + dy[r] * dy[r];
+            };
+            sums(0, side(0, -1), side(0, 1));
+            if w > 1 {
+                sums(w - 1, side(w - 1, -1), side(w - 1, 1));
+            }
+            if w > 2 {
+                let m = w - 2;
+                let (xl, xc, xr) = (&dx[..m], &dx[1..m + 1], &dx[2..]);
+                let (yl, yc, yr) = (&dy[..m], &dy[1..m + 1], &dy[2..]);
+                let (oxx, oxy, oyy) = (&mut xx[1..m + 1], &mut xy[1..m + 1], &mut yy[1..m + 1]);
+                for k in 0..m {
+                    oxx[k] = xl[k] * xl[k] + xc[k] * xc[k] + xr[k] * xr[k];
+                    oxy[k] = xl[k] * yl[k] + xc[k] * yc[k] + xr[k] * yr[k];
+                    oyy[k] = yl[k] * yl[k] + yc[k] * yc[k] + yr[k] * yr[k];
                 }
-                self.row_xx[row + x] = xx;
-                self.row_xy[row + x] = xy;
-                self.row_yy[row + x] = yy;
             }
         }
         for y in 0..h {
             let (up, down) = (reflect_101(y as isize - 1, h) * w, reflect_101(y as isize + 1, h) * w);
             let mid = y * w;
-            for x in 0..w {
-                let sum = |v: &[f32]| v[up + x] + v[mid + x] + v[down + x];
-                let a = 0.5 * sum(&self.row_xx);
-                let b = sum(&self.row_xy);
-                let c = 0.5 * sum(&self.row_yy);
-                self.score[mid + x] = (a + c) - ((a - c) * (a - c) + b * b).sqrt();
+            let (xu, xm, xd) = (&self.row_xx[up..up + w], &self.row_xx[mid..mid + w], &self.row_xx[down..down + w]);
+            let (cu, cm, cd) = (&self.row_xy[up..up + w], &self.row_xy[mid..mid + w], &self.row_xy[down..down + w]);
+            let (yu, ym, yd) = (&self.row_yy[up..up + w], &self.row_yy[mid..mid + w], &self.row_yy[down..down + w]);
+            for (x, out) in self.score[mid..mid + w].iter_mut().enumerate() {
+                let a = 0.5 * (xu[x] + xm[x] + xd[x]);
+                let b = cu[x] + cm[x] + cd[x];
+                let c = 0.5 * (yu[x] + ym[x] + yd[x]);
+                *out = (a + c) - ((a - c) * (a - c) + b * b).sqrt();
             }
         }
         &self.score
@@ -124,26 +153,36 @@ impl CornerDetector {
             return Ok(());
         }
         let allowed = |i: usize| mask.is_none_or(|m| m.as_bytes()[i] != 0);
-        let best = (0..w * h).filter(|&i| allowed(i)).map(|i| self.score[i]).fold(0.0f32, f32::max);
-        let threshold = best * cfg.quality_level;
+        let best = match mask {
+            None => self.score.iter().copied().fold(0.0f32, f32::max),
+            Some(m) => self.score.iter().zip(m.as_bytes()).filter(|(_, m)| **m != 0).map(|(s, _)| *s).fold(0.0f32, f32::max),
+        };
+        let threshold = (best * cfg.quality_level).max(0.0);
         self.candidates.clear();
         for y in 1..h - 1 {
+            let (up, mid, down) = (&self.score[(y - 1) * w..y * w], &self.score[y * w..(y + 1) * w], &self.score[(y + 1) * w..(y + 2) * w]);
             for x in 1..w - 1 {
-                let i = y * w + x;
-                let v = self.score[i];
-                if v <= threshold || v <= 0.0 || !allowed(i) {
+                let v = mid[x];
+                if v <= threshold || !allowed(y * w + x) {
                     continue;
                 }
-                let s = &self.score;
-                let local_max = [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1].iter().all(|&j| s[j] <= v);
+                let local_max = up[x - 1] <= v
+                    && up[x] <= v
+                    && up[x + 1] <= v
+                    && mid[x - 1] <= v
+                    && mid[x + 1] <= v
+                    && down[x - 1] <= v
+                    && down[x] <= v
+                    && down[x + 1] <= v;
                 if local_max {
-                    self.candidates.push((v, i as u32));
+                    self.candidates.push((v, (y * w + x) as u32));
                 }
             }
         }
         // Strongest first; equal scores in raster order so the result does not depend on the sort.
         let order = |a: &(f32, u32), b: &(f32, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
-        let spaced = cfg.min_distance >= 1.0;
+        // Distinct pixels are at least 1 apart, so only a larger spacing can reject anything.
+        let spaced = cfg.min_distance > 1.0;
         if !spaced && self.candidates.len() > cfg.max_corners {
             self.candidates.select_nth_unstable_by(cfg.max_corners, order);
             self.candidates.truncate(cfg.max_corners);

@@ -56,6 +56,7 @@ impl FlowLevel {
     fn fill(&mut self, img: &crate::image::GrayImage, border: usize) {
         let (w, h) = (img.width() as usize, img.height() as usize);
         let (pw, ph) = (w + 2 * border, h + 2 * border);
+        let same_layout = self.stride == pw && self.intensity.len() == pw * ph;
         *self = FlowLevel {
             width: w,
             height: h,
@@ -65,30 +66,49 @@ impl FlowLevel {
             grad_x: std::mem::take(&mut self.grad_x),
             grad_y: std::mem::take(&mut self.grad_y),
         };
+        // Intensities are all written below, and gradients everywhere but the outer ring, which
+        // stays zero from the first fill at this size.
         for v in [&mut self.intensity, &mut self.grad_x, &mut self.grad_y] {
-            v.clear();
-            v.resize(pw * ph, 0.0);
+            if !same_layout {
+                v.clear();
+                v.resize(pw * ph, 0.0);
+            }
         }
         if w == 0 || h == 0 {
             return;
         }
         let px = img.as_bytes();
-        let cols: Vec<usize> = (0..pw).map(|x| reflect_101(x as isize - border as isize, w)).collect();
+        let left: Vec<usize> = (0..border).map(|x| reflect_101(x as isize - border as isize, w)).collect();
+        let right: Vec<usize> = (0..border).map(|x| reflect_101((w + x) as isize, w)).collect();
         for y in 0..ph {
             let src = &px[reflect_101(y as isize - border as isize, h) * w..][..w];
             let dst = &mut self.intensity[y * pw..(y + 1) * pw];
-            for (d, &c) in dst.iter_mut().zip(&cols) {
+            for (d, &c) in dst[..border].iter_mut().zip(&left) {
+                *d = src[c] as f32;
+            }
+            for (d, &v) in dst[border..border + w].iter_mut().zip(src) {
+                *d = v as f32;
+            }
+            for (d, &c) in dst[border + w..].iter_mut().zip(&right) {
                 *d = src[c] as f32;
             }
         }
-        // Scharr, divided by its gain of 32 so gradients are grey levels per pixel.
+        // Scharr, divided by its gain of 32 so gradients are grey levels per pixel; row slices of
+        // equal length so the loop vectorises.
         let i = &self.intensity;
+        let m = pw - 2;
         for y in 1..ph.saturating_sub(1) {
-            for x in 1..pw - 1 {
-                let k = y * pw + x;
-                let (up, down) = (k - pw, k + pw);
-                self.grad_x[k] = (3.0 * (i[up + 1] - i[up - 1]) + 10.0 * (i[k + 1] - i[k - 1]) + 3.0 * (i[down + 1] - i[down - 1])) / 32.0;
-                self.grad_y[k] = (3.0 * (i[down - 1] - i[up - 1]) + 10.0 * (i[down] - i[up]) + 3.0 * (i[down + 1] - i[up + 1])) / 32.0;
+            let (u, c, d) = (&i[(y - 1) * pw..y * pw], &i[y * pw..(y + 1) * pw], &i[(y + 1) * pw..(y + 2) * pw]);
+            let (ul, uc, ur) = (&u[..m], &u[1..m + 1], &u[2..]);
+            let (cl, cr) = (&c[..m], &c[2..]);
+            let (dl, dc, dr) = (&d[..m], &d[1..m + 1], &d[2..]);
+            let gx = &mut self.grad_x[y * pw + 1..y * pw + 1 + m];
+            for k in 0..m {
+                gx[k] = (3.0 * (ur[k] - ul[k]) + 10.0 * (cr[k] - cl[k]) + 3.0 * (dr[k] - dl[k])) / 32.0;
+            }
+            let gy = &mut self.grad_y[y * pw + 1..y * pw + 1 + m];
+            for k in 0..m {
+                gy[k] = (3.0 * (dl[k] - ul[k]) + 10.0 * (dc[k] - uc[k]) + 3.0 * (dr[k] - ur[k])) / 32.0;
             }
         }
     }
@@ -140,12 +160,67 @@ impl FlowPyramid {
     }
 }
 
+/// Window sums are taken in this many independent partial sums: one running sum is a chain of
+/// dependent additions the compiler may not reorder, eight are eight vector lanes.
+const LANES: usize = 8;
+
+/// `out[c]` = the bilinear sample between `top[c], top[c + 1], bottom[c], bottom[c + 1]`.
+/// `top` and `bottom` hold one sample more than `out`.
+fn bilinear_row(w: &[f32; 4], top: &[f32], bottom: &[f32], out: &mut [f32]) {
+    let n = out.len();
+    let (t0, t1, b0, b1) = (&top[..n], &top[1..=n], &bottom[..n], &bottom[1..=n]);
+    for c in 0..n {
+        out[c] = w[0] * t0[c] + w[1] * t1[c] + w[2] * b0[c] + w[3] * b1[c];
+    }
+}
+
+/// `(Σ gx², Σ gx·gy, Σ gy²)` over a window.
+fn gradient_matrix(gx: &[f32], gy: &[f32]) -> (f32, f32, f32) {
+    let (mut xx, mut xy, mut yy) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+    let (cx, cy) = (gx.chunks_exact(LANES), gy.chunks_exact(LANES));
+    let (rx, ry) = (cx.remainder(), cy.remainder());
+    for (x, y) in cx.zip(cy) {
+        for l in 0..LANES {
+            xx[l] += x[l] * x[l];
+            xy[l] += x[l] * y[l];
+            yy[l] += y[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in rx.iter().zip(ry).enumerate() {
+        xx[l] += x * x;
+        xy[l] += x * y;
+        yy[l] += y * y;
+    }
+    (xx.iter().sum(), xy.iter().sum(), yy.iter().sum())
+}
+
+/// `(Σ (j − i)·gx, Σ (j − i)·gy)` over a window.
+fn mismatch(j: &[f32], i: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
+    let (mut bx, mut by) = ([0.0f32; LANES], [0.0f32; LANES]);
+    let (cj, ci, cx, cy) = (j.chunks_exact(LANES), i.chunks_exact(LANES), gx.chunks_exact(LANES), gy.chunks_exact(LANES));
+    let rest = (cj.remainder(), ci.remainder(), cx.remainder(), cy.remainder());
+    for (((j, i), x), y) in cj.zip(ci).zip(cx).zip(cy) {
+        for l in 0..LANES {
+            let d = j[l] - i[l];
+            bx[l] += d * x[l];
+            by[l] += d * y[l];
+        }
+    }
+    for l in 0..rest.0.len() {
+        let d = rest.0[l] - rest.1[l];
+        bx[l] += d * rest.2[l];
+        by[l] += d * rest.3[l];
+    }
+    (bx.iter().sum(), by.iter().sum())
+}
+
 /// The tracker and its window buffers.
 #[derive(Debug, Default)]
 pub struct LucasKanade {
     window_i: Vec<f32>,
     window_ix: Vec<f32>,
     window_iy: Vec<f32>,
+    window_j: Vec<f32>,
 }
 
 /// Bilinear weights of the fractional part `(a, b)`: top-left, top-right, bottom-left, bottom-right.
@@ -169,7 +244,7 @@ impl LucasKanade {
             return;
         }
         let n = cfg.window * cfg.window;
-        for v in [&mut self.window_i, &mut self.window_ix, &mut self.window_iy] {
+        for v in [&mut self.window_i, &mut self.window_ix, &mut self.window_iy, &mut self.window_j] {
             v.clear();
             v.resize(n, 0.0);
         }
@@ -198,22 +273,15 @@ impl LucasKanade {
             }
             let (ix, iy) = (p[0].floor(), p[1].floor());
             let wi = weights(p[0] - ix, p[1] - iy);
-            let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
             for row in 0..side {
-                let k0 = li.index(ix as isize, iy as isize + row as isize);
-                let sample = |v: &[f32], k: usize| wi[0] * v[k] + wi[1] * v[k + 1] + wi[2] * v[k + li.stride] + wi[3] * v[k + li.stride + 1];
-                for col in 0..side {
-                    let k = k0 + col;
-                    let (i, gx, gy) = (sample(&li.intensity, k), sample(&li.grad_x, k), sample(&li.grad_y, k));
-                    let w = row * side + col;
-                    self.window_i[w] = i;
-                    self.window_ix[w] = gx;
-                    self.window_iy[w] = gy;
-                    a11 += gx * gx;
-                    a12 += gx * gy;
-                    a22 += gy * gy;
-                }
+                let k = li.index(ix as isize, iy as isize + row as isize);
+                let (top, bottom) = (k..k + side + 1, k + li.stride..k + li.stride + side + 1);
+                let w = row * side..(row + 1) * side;
+                bilinear_row(&wi, &li.intensity[top.clone()], &li.intensity[bottom.clone()], &mut self.window_i[w.clone()]);
+                bilinear_row(&wi, &li.grad_x[top.clone()], &li.grad_x[bottom.clone()], &mut self.window_ix[w.clone()]);
+                bilinear_row(&wi, &li.grad_y[top], &li.grad_y[bottom], &mut self.window_iy[w]);
             }
+            let (a11, a12, a22) = gradient_matrix(&self.window_ix, &self.window_iy);
             let min_eigen = (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / (2.0 * area);
             let det = a11 * a22 - a12 * a12;
             if !(min_eigen >= cfg.min_eigen) || det <= f32::EPSILON {
@@ -234,19 +302,12 @@ impl LucasKanade {
                 }
                 let (jx, jy) = (q[0].floor(), q[1].floor());
                 let wj = weights(q[0] - jx, q[1] - jy);
-                let (mut b1, mut b2) = (0.0f32, 0.0f32);
                 for row in 0..side {
-                    let k0 = lj.index(jx as isize, jy as isize + row as isize);
-                    let (top, bottom) = (&lj.intensity[k0..k0 + side + 1], &lj.intensity[k0 + lj.stride..k0 + lj.stride + side + 1]);
-                    let w0 = row * side;
-                    let (wi_row, wx_row, wy_row) = (&self.window_i[w0..w0 + side], &self.window_ix[w0..w0 + side], &self.window_iy[w0..w0 + side]);
-                    for col in 0..side {
-                        let j = wj[0] * top[col] + wj[1] * top[col + 1] + wj[2] * bottom[col] + wj[3] * bottom[col + 1];
-                        let diff = j - wi_row[col];
-                        b1 += diff * wx_row[col];
-                        b2 += diff * wy_row[col];
-                    }
+                    let k = lj.index(jx as isize, jy as isize + row as isize);
+                    let (top, bottom) = (&lj.intensity[k..k + side + 1], &lj.intensity[k + lj.stride..k + lj.stride + side + 1]);
+                    bilinear_row(&wj, top, bottom, &mut self.window_j[row * side..(row + 1) * side]);
                 }
+                let (b1, b2) = mismatch(&self.window_j, &self.window_i, &self.window_ix, &self.window_iy);
                 let step = [(a12 * b2 - a22 * b1) * inv_det, (a12 * b1 - a11 * b2) * inv_det];
                 q = [q[0] + step[0], q[1] + step[1]];
                 centre = [q[0] + half, q[1] + half];
