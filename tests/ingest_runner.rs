@@ -180,7 +180,7 @@ fn offline(s: &Scenario) -> Vec<ObjectsLine> {
             .unwrap();
     let mut steps = Vec::new();
     for (cam, f, _) in &s.frames {
-        steps.extend(p.push(CameraFrame { camera: index[cam.as_str()], frame: f.frame, t: f.t.unwrap(), detections: f.detections.clone() }).unwrap());
+        steps.extend(p.push(CameraFrame { camera: index[cam.as_str()], frame: f.frame, t: f.t.unwrap(), detections: f.detections.clone(), motion: f.motion }).unwrap());
     }
     steps.extend(p.finish().unwrap());
     steps

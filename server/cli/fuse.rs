@@ -138,7 +138,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     };
     let n_frames = lines.len();
     for (name, f) in lines {
-        let frame = CameraFrame { camera: index[name.as_str()], frame: f.frame, t: f.t.unwrap_or_default(), detections: f.detections };
+        let frame = CameraFrame { camera: index[name.as_str()], frame: f.frame, t: f.t.unwrap_or_default(), detections: f.detections, motion: f.motion };
         let steps = pipeline.push(frame).map_err(bad)?;
         write(steps, &mut out)?;
     }

@@ -438,7 +438,7 @@ impl Runner {
         if self.slots[index].retired {
             return Ok(());
         }
-        let steps = match pipeline.push(CameraFrame { camera: index, frame: f.frame.frame, t, detections: f.frame.detections }) {
+        let steps = match pipeline.push(CameraFrame { camera: index, frame: f.frame.frame, t, detections: f.frame.detections, motion: f.frame.motion }) {
             Ok(s) => s,
             Err(e) => {
                 tracing::warn!(site = %self.site_id, error = %e, "frame refused by the pipeline");

@@ -49,7 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let frames = jsonl::parse(&text, "detections", camera.as_deref())?;
     let mut tracker = Tracker::new(TrackerConfig::default(), 10.0)?;
     for f in &frames {
-        tracker.update(&f.detections, None)?;
+        tracker.update(&f.detections, f.motion.as_ref())?;
         for t in tracker.confirmed() {
             let [u, v] = t.foot_point();
             let c = t.foot_covariance();

@@ -4,9 +4,9 @@
 //! ByteTrack/BoT-SORT split theirs but with the state in one place:
 //! [`kalman`] (stateless filter), [`matching`] (cost matrices), [`assignment`] (optimal assignment
 //! with a cost limit), [`track`] (one lifecycle enum), [`tracker`] (the numbered `update()` steps),
-//! [`config`] (presets + TOML), [`gmc`] (applying a supplied camera-motion affine), [`foot`] (the
-//! worker's foot point and its pixel covariance, consumed by the 3D stage), [`detection`] (input
-//! type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
+//! [`config`] (presets + TOML), [`gmc`] (camera motion: measured from the frames, applied to
+//! the track states), [`foot`] (the worker's foot point and its pixel covariance, consumed by the
+//! 3D stage), [`detection`] (input type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
 //! and HOTA with py-motmetrics' conventions).
 //!
 //! How it is measured (all on the shared MOT15 sequences, same public detections):

@@ -82,19 +82,23 @@ fn run(
     };
     let mut next = frames.iter().peekable();
     for frame in first_frame.min(last)..=last {
-        let dets = match next.peek() {
-            Some(f) if f.frame == frame => {
-                next.next().map(|f| f.detections.as_slice()).unwrap_or(&[])
-            }
+        // A frame's measured camera motion compensates its update; frames missing from the
+        // input have none.
+        let no_detections: &[crate::detection::Detection] = &[];
+        let (dets, motion) = match next.peek() {
+            Some(f) if f.frame == frame => next
+                .next()
+                .map(|f| (f.detections.as_slice(), f.motion.as_ref()))
+                .unwrap_or((no_detections, None)),
             Some(f) if f.frame < frame => {
                 // Only possible for frames before `first_frame`: skipped.
                 next.next();
                 continue;
             }
-            _ => &[],
+            _ => (no_detections, None),
         };
         let t0 = Instant::now();
-        tracker.update(dets, None)?;
+        tracker.update(dets, motion)?;
         run.update_seconds += t0.elapsed().as_secs_f64();
         run.updates += 1;
         run.rows.extend(tracker.confirmed().map(|t| MotRow {

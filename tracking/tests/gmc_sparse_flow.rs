@@ -220,3 +220,39 @@ fn a_tracker_fed_the_measured_pan_keeps_its_ids() {
     assert_eq!(ids(&with), vec![1, 2, 3]);
     assert!(without.tracks().count() > 3, "without compensation the pan should break the tracks");
 }
+
+#[test]
+fn motion_written_into_the_jsonl_lines_compensates_a_replay() {
+    // What the server's video ingest does: measure each frame's motion, write it into the line;
+    // what `sitetwin track` does later: read the lines and track them.
+    use sitetwin_tracking::io::{FrameDetections, jsonl};
+    use sitetwin_tracking::sequence::track_sequence;
+    let workers = [(120.0, 150.0), (300.0, 120.0), (470.0, 170.0)];
+    let mut flow = SparseFlow::default();
+    let mut text = String::new();
+    for k in 0..6u64 {
+        let pan = -45.0 * k as f64 + 90.0;
+        let boxes: Vec<BBox> = workers.iter().map(|&(x, y)| BBox::from_tlwh(x + pan, y, 40.0, 100.0)).collect();
+        let motion = flow.estimate(&render(&about(0.0, 1.0, (0.0, 0.0), (pan, 0.0)), None), &boxes);
+        let frame = FrameDetections {
+            frame: k + 1,
+            t: Some(k as f64 / 30.0),
+            detections: boxes.iter().map(|&b| Detection::new(b, 0.95)).collect(),
+            motion: (k > 0).then_some(motion),
+        };
+        text += &jsonl::to_line("cam0", &frame).unwrap();
+        text.push('\n');
+    }
+    let mut frames = jsonl::parse(&text, "replay", None).unwrap();
+    assert!(frames[1..].iter().all(|f| f.motion.is_some()));
+    // (frame, id) of every reported (confirmed) box.
+    let reported = |frames: &[FrameDetections]| {
+        let run = track_sequence(frames, 1, TrackerConfig::paper(), 30.0).unwrap();
+        run.rows.iter().map(|r| (r.frame, r.id)).collect::<Vec<_>>()
+    };
+    let all: Vec<(u64, i64)> = (1..=6).flat_map(|f| (1..=3).map(move |id| (f, id))).collect();
+    assert_eq!(reported(&frames), all, "every worker reported in every frame under its first id");
+    frames.iter_mut().for_each(|f| f.motion = None);
+    let without = reported(&frames);
+    assert!(without.len() < all.len(), "without the motion the replay should lose the workers: {without:?}");
+}

@@ -6,12 +6,18 @@
 //! (an error lists the cameras otherwise). Lines are sorted by frame (stable); the same frame twice
 //! for the chosen camera is an error. Boxes must be finite with `x2 ≥ x1`, `y2 ≥ y1`; scores finite;
 //! keypoints exactly 17 when present; embeddings finite.
+//!
+//! A line may carry the camera's motion since its previous frame, `"motion":[[a,b,tx],[c,d,ty]]`
+//! (a 2×3 affine in pixels, [`crate::gmc::Affine2`]); the server's video ingest writes it
+//! ([`to_line`]) after measuring it from the decoded frames. It must be exactly 2 rows of 3 finite
+//! numbers.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::FrameDetections;
 use crate::detection::{BBox, COCO17_KEYPOINTS, Detection, Keypoint};
 use crate::error::{Result, TrackingError};
+use crate::gmc::Affine2;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -21,6 +27,49 @@ struct Line {
     #[serde(default)]
     t: Option<f64>,
     detections: Vec<JsonDetection>,
+    /// Read loosely and checked by [`motion`]: serde's own errors for a fixed-size array
+    /// ("trailing characters") would not say what shape was wanted.
+    #[serde(default)]
+    motion: Option<Vec<Vec<f64>>>,
+}
+
+/// The line's `motion`: exactly `[[a, b, tx], [c, d, ty]]`, all finite.
+fn motion(raw: Option<Vec<Vec<f64>>>, name: &str, line: usize) -> Result<Option<Affine2>> {
+    let Some(rows) = raw else { return Ok(None) };
+    let shape = |m: String| TrackingError::parse(name, line, format!("motion must be [[a,b,tx],[c,d,ty]]: {m}"));
+    let rows: [Vec<f64>; 2] = rows.try_into().map_err(|r: Vec<Vec<f64>>| shape(format!("{} rows", r.len())))?;
+    let mut m = [[0.0; 3]; 2];
+    for (k, (row, out)) in rows.into_iter().zip(&mut m).enumerate() {
+        *out = row.try_into().map_err(|r: Vec<f64>| shape(format!("row {k} has {} numbers", r.len())))?;
+    }
+    if !m.iter().flatten().all(|v| v.is_finite()) {
+        return Err(shape(format!("{m:?} is not finite")));
+    }
+    Ok(Some(Affine2(m)))
+}
+
+/// A line as written: the same fields, borrowed, absent options left out.
+#[derive(Serialize)]
+struct OutLine<'a> {
+    camera: &'a str,
+    frame: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    t: Option<f64>,
+    detections: Vec<OutDetection<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    motion: Option<[[f64; 3]; 2]>,
+}
+
+#[derive(Serialize)]
+struct OutDetection<'a> {
+    bbox: [f64; 4],
+    score: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    class: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    keypoints: Option<&'a [Keypoint]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    embedding: Option<&'a [f32]>,
 }
 
 #[derive(Deserialize)]
@@ -91,6 +140,7 @@ pub fn parse_all(text: &str, name: &str) -> Result<Vec<(String, FrameDetections)
         if l.t.is_some_and(|t| !t.is_finite()) {
             return Err(TrackingError::parse(name, line, "t is not finite"));
         }
+        let motion = motion(l.motion, name, line)?;
         let dets = l
             .detections
             .into_iter()
@@ -103,10 +153,42 @@ pub fn parse_all(text: &str, name: &str) -> Result<Vec<(String, FrameDetections)
                 frame: l.frame,
                 t: l.t,
                 detections: dets,
+                motion,
             },
         ));
     }
     Ok(frames)
+}
+
+/// One JSONL line (no newline) for `frame` of `camera`, as [`parse_all`] reads it back. Fails only
+/// for values JSON cannot hold (a non-finite box, score, time or motion), which validated frames
+/// do not have.
+pub fn to_line(camera: &str, frame: &FrameDetections) -> Result<String> {
+    let line = OutLine {
+        camera,
+        frame: frame.frame,
+        t: frame.t,
+        detections: frame
+            .detections
+            .iter()
+            .map(|d| OutDetection {
+                bbox: [d.bbox.x1, d.bbox.y1, d.bbox.x2, d.bbox.y2],
+                score: d.score,
+                class: d.class.as_deref(),
+                keypoints: d.keypoints.as_deref().map(|k| k.as_slice()),
+                embedding: d.embedding.as_deref(),
+            })
+            .collect(),
+        motion: frame.motion.map(|m| m.0),
+    };
+    let finite = |v: f64| v.is_finite();
+    let all_finite = line.t.is_none_or(finite)
+        && line.motion.is_none_or(|m| m.iter().flatten().copied().all(finite))
+        && line.detections.iter().all(|d| d.bbox.iter().copied().all(finite) && finite(d.score));
+    if !all_finite {
+        return Err(TrackingError::Input(format!("camera {camera:?} frame {}: a non-finite value cannot be written as JSON", frame.frame)));
+    }
+    serde_json::to_string(&line).map_err(|e| TrackingError::Input(format!("camera {camera:?} frame {}: {e}", frame.frame)))
 }
 
 /// Parses the JSONL text and returns the frames of `camera` (or of the only camera in the file).
@@ -193,5 +275,29 @@ mod tests {
                 .to_string()
                 .starts_with("d:1:")
         );
+    }
+
+    #[test]
+    fn motion_is_read_validated_and_written_back() {
+        let text = r#"{"camera":"a","frame":3,"t":0.3,"detections":[{"bbox":[0,0,10,20],"score":0.9,"class":"person"}],"motion":[[1.0001,-0.002,3.5],[0.002,1.0001,-1.25]]}
+{"camera":"a","frame":4,"detections":[]}"#;
+        let frames = parse(text, "d", None).unwrap();
+        assert_eq!(frames[0].motion, Some(Affine2([[1.0001, -0.002, 3.5], [0.002, 1.0001, -1.25]])));
+        assert_eq!(frames[1].motion, None);
+        let again: Vec<FrameDetections> = frames.iter().map(|f| to_line("a", f).unwrap()).flat_map(|l| parse(&l, "again", None).unwrap()).collect();
+        assert_eq!(again, frames);
+        assert!(!to_line("a", &frames[1]).unwrap().contains("motion"), "no motion, no field");
+        for (bad, why) in [
+            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0]]}"#, "[[a,b,tx],[c,d,ty]]: 1 rows"),
+            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0,0],[0,1,0]]}"#, "row 0 has 4 numbers"),
+            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,"x"],[0,1,0]]}"#, "invalid type"),
+            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,1e999],[0,1,0]]}"#, "out of range"),
+        ] {
+            let err = parse(bad, "d", None).unwrap_err().to_string();
+            assert!(err.starts_with("d:1:") && err.contains(why), "{bad}: {err}");
+        }
+        let mut nan = frames[0].clone();
+        nan.motion = Some(Affine2([[f64::NAN, 0.0, 0.0], [0.0, 1.0, 0.0]]));
+        assert!(to_line("a", &nan).is_err());
     }
 }

@@ -12,6 +12,7 @@ pub mod mot;
 pub mod objects;
 
 use crate::detection::Detection;
+use crate::gmc::Affine2;
 
 /// All detections of one frame.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -22,6 +23,12 @@ pub struct FrameDetections {
     pub t: Option<f64>,
     /// The detections.
     pub detections: Vec<Detection>,
+    /// Camera motion from the camera's previous frame to this one (pixels, see [`Affine2`]), when
+    /// measured: the server's video ingest fills it from the decoded frames
+    /// ([`crate::gmc::SparseFlow`]) and writes it into the JSONL line (`"motion"`), so the live
+    /// tracker and any later replay of the file compensate the same way. `None` (MOTChallenge
+    /// files, detector-only clients) means no compensation.
+    pub motion: Option<Affine2>,
 }
 
 /// Whether a text looks like JSONL (first non-blank character is `{`) rather than MOTChallenge text.

@@ -177,6 +177,7 @@ pub fn group_detections(rows: &[MotRow]) -> Vec<FrameDetections> {
                 frame: r.frame,
                 t: None,
                 detections: Vec::new(),
+                motion: None,
             });
         }
         if let Some(f) = out.last_mut() {

@@ -14,6 +14,7 @@ use crate::detection::Detection;
 use crate::error::{Result, TrackingError};
 use crate::fusion::sync::ReorderBuffer;
 use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation};
+use crate::gmc::Affine2;
 use crate::homography::GroundHomography;
 use crate::surface::SurfaceMap;
 use crate::{Lifecycle, Tracker, TrackerConfig};
@@ -58,6 +59,9 @@ pub struct CameraFrame {
     pub t: f64,
     /// The detections.
     pub detections: Vec<Detection>,
+    /// Camera motion since this camera's previous frame ([`crate::io::FrameDetections::motion`]:
+    /// measured by the server's video ingest), applied to its tracks before association.
+    pub motion: Option<Affine2>,
 }
 
 /// Objects present at one time.
@@ -418,7 +422,7 @@ impl SitePipeline {
         }
         stage.last_frame = Some(frame.frame);
         stage.last_t = stage.last_t.max(frame.t);
-        stage.tracker.update(&frame.detections, None)?;
+        stage.tracker.update(&frame.detections, frame.motion.as_ref())?;
         let now = stage.tracker.frame();
         let mut out = Vec::new();
         for track in stage.tracker.confirmed().filter(|k| k.last_frame() == now) {
