@@ -29,6 +29,10 @@
 //! and [`datasets`] (WILDTRACK as our files). `sitetwin calibrate`, `fuse` and `eval-3d` are their
 //! command-line faces; `examples/bench_rays.rs` and `examples/bench_fusion.rs` measure them.
 //!
+//! From video to detections (issue #9): [`image`] (RGB frames) and [`detector`] (YOLOv8/YOLO11
+//! detection and pose models and ReID embeddings through ONNX Runtime, behind the `onnx` feature;
+//! letterbox, decoding and NMS always built).
+//!
 //! The crate knows nothing of HTTP or databases.
 #![deny(missing_docs)]
 
@@ -39,6 +43,7 @@ pub mod camera;
 pub mod config;
 pub mod datasets;
 pub mod detection;
+pub mod detector;
 pub mod error;
 pub mod foot;
 pub mod fusion;
