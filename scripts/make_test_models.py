@@ -13,7 +13,7 @@ squares_detect.onnx  images [N,3,640,640] RGB/255 -> output0 [N, 4+2, 8400]
     the blend factor of an anti-aliased or resized edge, so the mass of a square survives resizing.
     For every anchor (strides 8/16/32, grids 80/40/20, in ultralytics' order) a window of 4 strides
     centred on the anchor gives, per class, the mass A, and the coordinate-weighted sums Sx, Sy
-    (average pools of the masks times the pixel-centre coordinates). The box is the centroid
+    (average pools of the masks times the pixel-centre coordinates, summed from 4×4-pixel cells). The box is the centroid
     (Sx/A, Sy/A) with side sqrt(A). The score is (A / A_outer)^8 · min(A / 16, 1), where A_outer is
     the mass in a window one stride larger on every side: close to 1 only when the square lies wholly
     inside the inner window, so every anchor that scores high gives the same box and NMS keeps one.
@@ -24,6 +24,8 @@ squares_pose.onnx    the same with class `person` only, in the YOLOv8-pose layou
 yolo_sized.onnx      a YOLOv8n-shaped conv stack (random weights, ~8 GFLOPs counted as ultralytics
     does, 2 per multiply-add), [1,3,640,640] -> [1,84,8400], for the benchmark only.
 reid_tiny.onnx       crop [N,3,256,128] -> [N,24]: the mean colour of each cell of a 4x2 grid.
+squares_detect_b2.onnx  squares_detect with a fixed batch of 2 (a static export).
+squares_detect_t.onnx   squares_detect with the output transposed to [N, 8400, 6].
 """
 
 import ast
@@ -83,12 +85,22 @@ class Graph:
         return m
 
 
-def window_sum(g, x, stride, kernel):
-    """Sum of x over a kernel×kernel window centred on each anchor of the given stride."""
-    pad = (kernel - stride) // 2
+CELL = 4  # pixels per side of the finest cells: half the smallest stride
+
+
+def pool_sum(g, x, kernel, stride, pad):
+    """Sums of x over kernel×kernel windows (an average pool times the window area)."""
     avg = g.op("AveragePool", [x], kernel_shape=[kernel, kernel], strides=[stride, stride],
                pads=[pad, pad, pad, pad], count_include_pad=1)
     return g.op("Mul", [avg, g.const(float(kernel * kernel))])
+
+
+def cell_sums(g, mask, xs, ys):
+    """mask, mask·x, mask·y summed over 4×4-pixel cells: [N, 3, 160, 160]. Every window below is a
+    sum of these cells, so each pixel is read once however large the windows (a direct 192×192
+    average pool made this model slower than a YOLOv8n)."""
+    stacked = g.op("Concat", [mask, g.op("Mul", [mask, xs]), g.op("Mul", [mask, ys])], axis=1)
+    return pool_sum(g, stacked, CELL, CELL, 0)
 
 
 def flatten_anchors(g, x):
@@ -104,14 +116,16 @@ def class_masks(g, images):
     return red, blue
 
 
-def level_stats(g, mask, xs, ys, stride):
-    """(A, Sx, Sy, A_outer) of one class mask at one stride, each [N, 1, g·g]."""
-    inner, outer = 4 * stride, 6 * stride
-    a = window_sum(g, mask, stride, inner)
-    sx = window_sum(g, g.op("Mul", [mask, xs]), stride, inner)
-    sy = window_sum(g, g.op("Mul", [mask, ys]), stride, inner)
-    a_out = window_sum(g, mask, stride, outer)
-    return tuple(flatten_anchors(g, t) for t in (a, sx, sy, a_out))
+def level_stats(g, cells, stride):
+    """(A, Sx, Sy, A_outer) of one class at one stride, each [N, 1, g·g]. The anchor of cell j sits
+    at (j + 0.5)·stride; its inner window spans 4 strides from (j − 1.5)·stride, i.e. 8 half-stride
+    cells from cell 2j − 3; the outer window 6 strides, 12 half-stride cells from 2j − 5."""
+    k = stride // 2 // CELL
+    halves = cells if k == 1 else pool_sum(g, cells, k, k, 0)
+    inner = pool_sum(g, halves, 8, 2, 3)
+    outer = pool_sum(g, g.op("Slice", [halves, g.const_i64([0]), g.const_i64([1]), g.const_i64([1])]), 12, 2, 5)
+    a, sx, sy = (g.op("Slice", [inner, g.const_i64([c]), g.const_i64([c + 1]), g.const_i64([1])]) for c in range(3))
+    return tuple(flatten_anchors(g, t) for t in (a, sx, sy, outer))
 
 
 def box_and_score(g, stats):
@@ -143,9 +157,10 @@ def squares_detect():
     g = Graph()
     red, blue = class_masks(g, "images")
     xs, ys = coordinate_maps(g)
+    cells_r, cells_b = cell_sums(g, red, xs, ys), cell_sums(g, blue, xs, ys)
     per_level = []
     for s in STRIDES:
-        stats_r, stats_b = level_stats(g, red, xs, ys, s), level_stats(g, blue, xs, ys, s)
+        stats_r, stats_b = level_stats(g, cells_r, s), level_stats(g, cells_b, s)
         box_r, score_r = box_and_score(g, stats_r)
         box_b, score_b = box_and_score(g, stats_b)
         # The box of the class with more mass in the window; the other class scores 0 there.
@@ -166,9 +181,10 @@ def squares_pose():
     g = Graph()
     red, _ = class_masks(g, "images")
     xs, ys = coordinate_maps(g)
+    cells = cell_sums(g, red, xs, ys)
     per_level = []
     for s in STRIDES:
-        (cx, cy, w, h), score = box_and_score(g, level_stats(g, red, xs, ys, s))
+        (cx, cy, w, h), score = box_and_score(g, level_stats(g, cells, s))
         half = g.op("Mul", [w, g.const(0.5)])
         rows = [cx, cy, w, h, score]
         for ox, oy in POSE_OFFSETS:
@@ -249,12 +265,34 @@ def reid_tiny():
     return g.model(inputs, outputs, {})
 
 
+def fixed_batch(model, n):
+    """The same graph with its batch axis fixed at n, as a static export has it."""
+    for value in list(model.graph.input) + list(model.graph.output):
+        value.type.tensor_type.shape.dim[0].dim_value = n
+    onnx.checker.check_model(model)
+    return model
+
+
+def transposed(model):
+    """The same graph with its output as [N, anchors, channels]."""
+    out = model.graph.output[0]
+    model.graph.node[-1].output[0] = "channels_first"
+    model.graph.node.append(helper.make_node("Transpose", ["channels_first"], [out.name], perm=[0, 2, 1]))
+    dims = out.type.tensor_type.shape.dim
+    channels, anchors = dims[1].dim_value, dims[2].dim_value
+    dims[1].dim_value, dims[2].dim_value = anchors, channels
+    onnx.checker.check_model(model)
+    return model
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit("usage: make_test_models.py OUTDIR")
     out = sys.argv[1]
     os.makedirs(out, exist_ok=True)
     onnx.save(squares_detect(), os.path.join(out, "squares_detect.onnx"))
+    onnx.save(fixed_batch(squares_detect(), 2), os.path.join(out, "squares_detect_b2.onnx"))
+    onnx.save(transposed(squares_detect()), os.path.join(out, "squares_detect_t.onnx"))
     onnx.save(squares_pose(), os.path.join(out, "squares_pose.onnx"))
     sized, gflops = yolo_sized()
     onnx.save(sized, os.path.join(out, "yolo_sized.onnx"))

@@ -14,6 +14,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use sitetwin_tracking::detector::letterbox::{Letterbox, rgb_to_planar};
 use sitetwin_tracking::detector::{DetectorConfig, OnnxDetector};
 use sitetwin_tracking::image::RgbImage;
 
@@ -65,6 +66,16 @@ fn main() {
         std::process::exit(2);
     };
     println!("ONNX Runtime {}, intra_threads = 1, 1280×720 frames, median of {repeats} runs (min–max)", runtime.display());
+    // The share of the pipeline that is ours rather than ONNX Runtime's: letterbox + planar f32.
+    let frames: Vec<RgbImage> = (0..16).map(frame).collect();
+    let lb = Letterbox::new(1280, 720, 640, 640).expect("non-empty sizes");
+    let mut planar = vec![0.0f32; 3 * 640 * 640];
+    let start = Instant::now();
+    for f in &frames {
+        rgb_to_planar(&lb.apply(f), &mut planar, [0.0; 3], [1.0; 3]);
+        std::hint::black_box(&planar);
+    }
+    println!("letterbox 1280×720 → 640×640 + planar f32: {:.2} ms/frame", 1e3 * start.elapsed().as_secs_f64() / frames.len() as f64);
     for (model, frames) in [("squares_detect.onnx", 64), ("yolo_sized.onnx", 16)] {
         let config = DetectorConfig::new(models.join(model)).with_runtime(&runtime);
         let mut det = match OnnxDetector::load(&config) {

@@ -7,9 +7,10 @@
 //! without it.
 //!
 //! Tolerances, and why they are tight enough to catch a wrong pipeline:
-//! - the letterboxed bytes must equal `cv2.resize` + `copyMakeBorder`'s to ±1 (OpenCV's SIMD and
-//!   scalar roundings differ by one in a few places; a wrong half-pixel convention or a pad off by
-//!   one changes whole rows and columns by tens of levels);
+//! - the letterboxed bytes must equal `cv2.resize` + `copyMakeBorder`'s to ±1 (they are identical
+//!   on all five sizes here; ±1 is allowed because where OpenCV switches from its SIMD rounding to
+//!   its scalar one depends on the CPU it runs on; a wrong half-pixel convention, edge rule or pad
+//!   changes whole rows and columns of the noisy background by tens of levels);
 //! - boxes and keypoints agree to 0.25 frame pixels: the test model's masks are linear in the pixel
 //!   values, so ±1 level in a few edge pixels moves a box by hundredths of a pixel, while a pad off
 //!   by one moves it by `1/r` ≥ 0.5 px and a corner-aligned resize by half a source pixel;
@@ -334,4 +335,26 @@ fn bad_inputs_are_clear_errors() {
     let mut det = detector(env, "squares_detect.onnx");
     let empty = RgbImage::new(0, 0, Vec::new()).unwrap();
     assert!(det.detect(&empty).unwrap_err().to_string().contains("empty frame"));
+}
+
+#[test]
+fn fixed_batch_and_transposed_exports_give_the_same_detections() {
+    let Some(env) = env() else { return };
+    let scenes = scenes();
+    // Three frames through a batch of 2: the second run is padded with a grey frame.
+    let frames: Vec<&RgbImage> = scenes.iter().take(3).map(|(f, _)| f).collect();
+    let expected = detector(env, "squares_detect.onnx").detect_batch(&frames).unwrap();
+    let mut fixed = detector(env, "squares_detect_b2.onnx");
+    assert_eq!(fixed.info().batch, BatchSize::Fixed(2));
+    let mut transposed = detector(env, "squares_detect_t.onnx");
+    for (name, det) in [("fixed batch", &mut fixed), ("transposed", &mut transposed)] {
+        let got = det.detect_batch(&frames).unwrap();
+        assert_eq!(got.len(), 3, "{name}");
+        for (g, e) in got.iter().zip(&expected) {
+            assert_eq!(g.len(), e.len(), "{name}");
+            for (g, e) in g.iter().zip(e) {
+                assert!(g.class == e.class && g.bbox.iou(&e.bbox) > 0.9999 && (g.score - e.score).abs() < 1e-5, "{name}: {g:?} vs {e:?}");
+            }
+        }
+    }
 }

@@ -6,6 +6,12 @@
 //! pose from its `kpt_shape`, and the output layout from the output shape, checked at load and on
 //! every run. A model whose batch axis is fixed at `n` is run `n` frames at a time (the last group
 //! padded with grey frames whose results are dropped).
+//!
+//! Batching is measured, not assumed (`examples/bench_detector.rs`): on the CPU with one intra-op
+//! thread a batch of 4 is no faster per frame than 4 single runs (YOLOv8n-sized graph: ratio 1.00;
+//! the light test model: 0.69, its intermediates outgrow the cache), because a convolution of
+//! one 640×640 image already keeps a core busy. `detect_batch` is there for accelerators and for
+//! fixed-batch exports; on a CPU, one detector per core on single frames is the faster use.
 
 use std::path::Path;
 

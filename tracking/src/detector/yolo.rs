@@ -124,6 +124,8 @@ pub struct Candidate {
 /// class and its score `keep(class, score)` accepts — the confidence and class filters, applied
 /// here so that thousands of background anchors are never materialised. One class per anchor,
 /// the best (ultralytics' `multi_label=False`); the first of equal scores wins, as `argmax` does.
+/// An anchor whose box or keypoints are not finite (a broken model) is skipped rather than passed
+/// on as a NaN box.
 pub fn decode(layout: &OutputLayout, image: &[f32], keep: impl Fn(usize, f32) -> bool) -> Vec<Candidate> {
     debug_assert_eq!(image.len(), layout.channels() * layout.anchors);
     let mut out = Vec::new();
@@ -184,6 +186,9 @@ mod tests {
             assert!(c[0].keypoints.is_empty());
             // The class filter sees the best class only: class 0 alone drops anchor 2.
             assert_eq!(decode(&layout, &t, |k, s| k == 0 && s > 0.25).len(), 1);
+            // A NaN box is skipped, not passed on.
+            let t = tensor(&layout, &[(1, vec![f32::NAN, 5.0, 2.0, 2.0, 0.9, 0.0])]);
+            assert!(decode(&layout, &t, |_, s| s > 0.25).is_empty());
         }
     }
 
