@@ -144,7 +144,10 @@ pub fn decode(layout: &OutputLayout, image: &[f32], keep: impl Fn(usize, f32) ->
         }
         let [cx, cy, w, h] = [0, 1, 2, 3].map(|r| layout.at(image, r, a));
         let first_kpt = 4 + layout.classes;
-        let keypoints = (0..layout.keypoints).map(|k| [0, 1, 2].map(|i| layout.at(image, first_kpt + 3 * k + i, a))).collect();
+        let keypoints: Vec<[f32; 3]> = (0..layout.keypoints).map(|k| [0, 1, 2].map(|i| layout.at(image, first_kpt + 3 * k + i, a))).collect();
+        if ![cx, cy, w, h].iter().chain(keypoints.iter().flatten()).all(|v| v.is_finite()) {
+            continue;
+        }
         out.push(Candidate { bbox: [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0], score, class, keypoints });
     }
     out
