@@ -12,11 +12,13 @@
 //!   its scalar one depends on the CPU it runs on; a wrong half-pixel convention, edge rule or pad
 //!   changes whole rows and columns of the noisy background by tens of levels);
 //! - boxes and keypoints agree to 0.25 frame pixels: the test model's masks are linear in the pixel
-//!   values, so ±1 level in a few edge pixels moves a box by hundredths of a pixel, while a pad off
-//!   by one moves it by `1/r` ≥ 0.5 px and a corner-aligned resize by half a source pixel;
+//!   values, so ±1 level in a few edge pixels moves a box by hundredths of a pixel, while mapping
+//!   back with a pad off by one moves it by `1/r` ≥ 0.5 px (a pad wrong both ways cancels in the
+//!   boxes; the byte comparison above catches that) and a corner-aligned resize by half a source pixel;
 //! - scores agree to 0.01 (a score is a containment ratio to the 8th power);
-//! - the squares are found where they were drawn to 1.5 px (the model's size is the square root of
-//!   a blurred mass; a BGR frame swaps the classes and fails this).
+//! - the squares are found where they were drawn to 1 px (measured: 0.48 px at worst; the model's
+//!   size is the square root of a resized mass), and the ankle midpoints at their bottom centres
+//!   to 1.5 px; a BGR frame swaps the classes and fails this.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -178,13 +180,18 @@ fn compare(ours: &[Detection], theirs: &[Value], what: &str) -> f64 {
     worst
 }
 
-/// Whether a detection of `class` lies on the drawn square (every edge within 1.5 px).
-fn found(dets: &[Detection], s: &Square, class: &str) -> bool {
+/// How far the closest detection of `class` is from the drawn square (largest edge difference, px).
+fn placement_error(dets: &[Detection], s: &Square, class: &str) -> f64 {
     let drawn = BBox::from_tlwh(s.x as f64, s.y as f64, s.side as f64, s.side as f64);
-    dets.iter().any(|d| {
-        d.class.as_deref() == Some(class)
-            && [d.bbox.x1 - drawn.x1, d.bbox.y1 - drawn.y1, d.bbox.x2 - drawn.x2, d.bbox.y2 - drawn.y2].iter().all(|v| v.abs() < 1.5)
-    })
+    dets.iter()
+        .filter(|d| d.class.as_deref() == Some(class))
+        .map(|d| [d.bbox.x1 - drawn.x1, d.bbox.y1 - drawn.y1, d.bbox.x2 - drawn.x2, d.bbox.y2 - drawn.y2].iter().fold(0.0f64, |m, v| m.max(v.abs())))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Whether a detection of `class` lies on the drawn square (every edge within 1 px).
+fn found(dets: &[Detection], s: &Square, class: &str) -> bool {
+    placement_error(dets, s, class) < 1.0
 }
 
 fn class_of(s: &Square) -> &'static str {
@@ -219,16 +226,18 @@ fn detections_match_the_reference_and_the_drawn_squares() {
     let frames: Vec<&RgbImage> = scenes.iter().map(|(f, _)| f).collect();
     let theirs = reference(env, "squares_detect.onnx", &frames, "detect", false);
     let mut worst = 0.0f64;
+    let mut worst_placement = 0.0f64;
     for ((frame, squares), theirs) in scenes.iter().zip(&theirs) {
         let what = format!("{}×{}", frame.width(), frame.height());
         let ours = det.detect(frame).unwrap();
         worst = worst.max(compare(&ours, theirs, &what));
         for s in squares.iter().filter(|s| !s.occluded) {
+            worst_placement = worst_placement.max(placement_error(&ours, s, class_of(s)));
             assert!(found(&ours, s, class_of(s)), "{what}: {} square at ({}, {}) side {} not found in {ours:?}", class_of(s), s.x, s.y, s.side);
         }
         assert!(ours.len() >= squares.len(), "{what}: {ours:?}");
     }
-    println!("detect: boxes within {worst:.4} px of the NumPy reference");
+    println!("detect: boxes within {worst:.4} px of the NumPy reference, within {worst_placement:.3} px of the drawn squares");
 }
 
 #[test]
