@@ -8,9 +8,10 @@
 //! padded with grey frames whose results are dropped).
 //!
 //! Batching is measured, not assumed (`examples/bench_detector.rs`): on the CPU with one intra-op
-//! thread a batch of 4 is no faster per frame than 4 single runs (YOLOv8n-sized graph: ratio 1.00;
-//! the light test model: 0.69, its intermediates outgrow the cache), because a convolution of
-//! one 640×640 image already keeps a core busy. `detect_batch` is there for accelerators and for
+//! thread a batch of 4 is no faster per frame than 4 single runs (batch-4 / batch-1 frame rates,
+//! two runs on a shared 2-core machine: YOLOv8n-sized graph 1.00 and 0.68, the light test model
+//! 0.69 and 0.71), because a convolution of one 640×640 image already keeps a core busy and a
+//! batch's intermediates outgrow the cache. `detect_batch` is there for accelerators and for
 //! fixed-batch exports; on a CPU, one detector per core on single frames is the faster use.
 
 use std::path::Path;
