@@ -4,9 +4,9 @@
 //! ByteTrack/BoT-SORT split theirs but with the state in one place:
 //! [`kalman`] (stateless filter), [`matching`] (cost matrices), [`assignment`] (optimal assignment
 //! with a cost limit), [`track`] (one lifecycle enum), [`tracker`] (the numbered `update()` steps),
-//! [`config`] (presets + TOML), [`gmc`] (applying a supplied camera-motion affine), [`foot`] (the
-//! worker's foot point and its pixel covariance, consumed by the 3D stage), [`detection`] (input
-//! type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
+//! [`config`] (presets + TOML), [`gmc`] (camera motion: measured from the frames, applied to
+//! the track states), [`foot`] (the worker's foot point and its pixel covariance, consumed by the
+//! 3D stage), [`detection`] (input type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
 //! and HOTA with py-motmetrics' conventions).
 //!
 //! How it is measured (all on the shared MOT15 sequences, same public detections):
@@ -29,6 +29,10 @@
 //! and [`datasets`] (WILDTRACK as our files). `sitetwin calibrate`, `fuse` and `eval-3d` are their
 //! command-line faces; `examples/bench_rays.rs` and `examples/bench_fusion.rs` measure them.
 //!
+//! From video to detections (issue #9): [`image`] (RGB frames) and [`detector`] (YOLOv8/YOLO11
+//! detection and pose models and ReID embeddings through ONNX Runtime, behind the `onnx` feature;
+//! letterbox, decoding and NMS always built).
+//!
 //! The crate knows nothing of HTTP or databases.
 #![deny(missing_docs)]
 
@@ -39,6 +43,7 @@ pub mod camera;
 pub mod config;
 pub mod datasets;
 pub mod detection;
+pub mod detector;
 pub mod error;
 pub mod foot;
 pub mod fusion;
