@@ -69,6 +69,9 @@ impl DetectorConfig {
         if !(self.iou_threshold > 0.0 && self.iou_threshold <= 1.0) {
             return Err(DetectorError::Config(format!("iou_threshold {} must be in (0, 1]", self.iou_threshold)));
         }
+        if self.classes.as_ref().is_some_and(Vec::is_empty) {
+            return Err(DetectorError::Config("classes is empty, so nothing would be detected; leave it out to keep every class".into()));
+        }
         if self.max_detections == 0 {
             return Err(DetectorError::Config("max_detections must be at least 1".into()));
         }
@@ -139,6 +142,8 @@ mod tests {
         assert!(bad.validate().unwrap_err().to_string().contains("iou_threshold"));
         let bad = DetectorConfig { conf_threshold: 1.5, ..DetectorConfig::new("m") };
         assert!(bad.validate().is_err());
+        let bad = DetectorConfig::new("m").with_classes(Vec::<String>::new());
+        assert!(bad.validate().unwrap_err().to_string().contains("classes is empty"));
         let bad = ReidConfig { std: [1.0, 0.0, 1.0], ..ReidConfig::new("r") };
         assert!(bad.validate().is_err());
     }

@@ -183,9 +183,10 @@ pub fn resize_linear(src: &RgbImage, width: u32, height: u32) -> RgbImage {
     // Horizontal pass of one source row into fixed-point values scaled by 2¹¹.
     let horizontal = |row: usize, out: &mut [i32]| {
         let line = &bytes[3 * sw * row..3 * sw * (row + 1)];
-        for (d, t) in xs.iter().enumerate() {
+        for (px, t) in out.chunks_exact_mut(3).zip(&xs) {
+            let (a, b) = (&line[3 * t.first..3 * t.first + 3], &line[3 * t.second..3 * t.second + 3]);
             for c in 0..3 {
-                out[3 * d + c] = line[3 * t.first + c] as i32 * t.w_first + line[3 * t.second + c] as i32 * t.w_second;
+                px[c] = a[c] as i32 * t.w_first + b[c] as i32 * t.w_second;
             }
         }
     };
