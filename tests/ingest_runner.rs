@@ -46,6 +46,7 @@ fn scenario() -> &'static Scenario {
                     name: rec.id.clone(),
                     camera: rec.camera().unwrap().expect("synthetic cameras carry extrinsics"),
                     homography: None,
+                    tracker: None,
                 },
                 revision: 1,
             })

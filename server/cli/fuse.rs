@@ -102,7 +102,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         } else {
             None
         };
-        setups.push(CameraSetup { name: rec.id.clone(), camera, homography });
+        setups.push(CameraSetup { name: rec.id.clone(), camera, homography, tracker: None });
     }
     let index: HashMap<&str, usize> = cameras.cameras.iter().enumerate().map(|(i, c)| (c.id.as_str(), i)).collect();
     if let Some((name, _)) = lines.iter().find(|(c, _)| !index.contains_key(c.as_str())) {

@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use sitetwin_registration::geodesy::Geodetic;
+use sitetwin_tracking::TrackerConfig;
 use sitetwin_tracking::multiview::CameraSetup;
 use tokio::runtime::Handle;
 
@@ -43,7 +44,13 @@ impl SiteSource for StoreSource {
         Ok(rows
             .into_iter()
             .map(|r| LiveCamera {
-                setup: CameraSetup { name: r.name.clone(), camera: r.camera(), homography: r.homography() },
+                setup: CameraSetup {
+                    name: r.name.clone(),
+                    camera: r.camera(),
+                    homography: r.homography(),
+                    // The server's own detector scores on YOLO's scale, not an outside detector's.
+                    tracker: r.record.video.is_some().then(TrackerConfig::for_yolo),
+                },
                 id: r.id,
                 revision: r.updated_us,
             })

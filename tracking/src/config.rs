@@ -189,6 +189,17 @@ impl TrackerConfig {
         }
     }
 
+    /// Our tuned lifecycle with the score thresholds of ultralytics' `botsort.yaml` (high 0.25, new
+    /// 0.25), for detections from a YOLO model run by sitetwin itself.
+    ///
+    /// Why not [`TrackerConfig::tuned`]: its thresholds (new track only from a box ≥ 0.95) are set
+    /// for the MOT15 public detector's score scale; a YOLO model scores a clear person 0.6–0.9 and
+    /// would never start a track under them. ultralytics set theirs for YOLO's scale, and its
+    /// confidence floor (`--detector-conf`, 0.25) is where they start tracks.
+    pub fn for_yolo() -> Self {
+        TrackerConfig { track_high_thresh: 0.25, new_track_thresh: 0.25, ..Self::tuned() }
+    }
+
     /// `base` with the fields present in the TOML text replaced. Unknown keys and wrong types are
     /// errors; the result is validated.
     pub fn from_toml_over(text: &str, base: &TrackerConfig) -> Result<Self> {

@@ -46,6 +46,10 @@ pub struct CameraSetup {
     pub camera: Camera,
     /// Its ground homography, for [`Method::Homography`].
     pub homography: Option<GroundHomography>,
+    /// Its own tracker settings, when its detections score on another scale than the pipeline's
+    /// tracker is set for (the server's YOLO detector vs an outside detector); `None`: the
+    /// pipeline's.
+    pub tracker: Option<TrackerConfig>,
 }
 
 /// One frame of one camera.
@@ -203,7 +207,10 @@ impl SitePipeline {
         }
         let stages = cameras
             .into_iter()
-            .map(|setup| Ok(CameraStage { tracker: Tracker::new(config.tracker.clone(), config.fps)?, setup, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None }))
+            .map(|setup| {
+                let tracker = Tracker::new(setup.tracker.clone().unwrap_or_else(|| config.tracker.clone()), config.fps)?;
+                Ok(CameraStage { tracker, setup, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None })
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(SitePipeline {
             cameras: stages,
@@ -223,10 +230,15 @@ impl SitePipeline {
         })
     }
 
+    /// A fresh tracker for a camera: its own settings or the pipeline's.
+    fn tracker_for(&self, setup: &CameraSetup) -> Result<Tracker> {
+        Tracker::new(setup.tracker.clone().unwrap_or_else(|| self.tracker.clone()), self.fps)
+    }
+
     /// Adds a camera (a live site gains one); returns its index.
     pub fn add_camera(&mut self, setup: CameraSetup) -> Result<usize> {
         self.check_ground(&setup)?;
-        let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
+        let tracker = self.tracker_for(&setup)?;
         self.cameras.push(CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None });
         Ok(self.cameras.len() - 1)
     }
@@ -238,7 +250,7 @@ impl SitePipeline {
             return Err(TrackingError::Input(format!("camera index {index} of {}", self.cameras.len())));
         }
         self.check_ground(&setup)?;
-        let tracker = Tracker::new(self.tracker.clone(), self.fps)?;
+        let tracker = self.tracker_for(&setup)?;
         let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None });
         let ended: Vec<u64> = old.tracker.tracks().map(|k| k.id()).collect();
         self.fusion.tracks_ended(index, &ended);
