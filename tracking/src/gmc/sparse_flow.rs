@@ -236,8 +236,9 @@ fn grown(b: &BBox, margin: f64) -> BBox {
 
 /// `frame` shrunk by an integer factor, each output pixel the rounded mean of its `factor²` block
 /// (for factor 2 the same as OpenCV's `resize(…, INTER_LINEAR)` to half size, which BoT-SORT uses;
-/// `INTER_AREA` for other factors). Leftover rows and columns are dropped, as `w // factor` does.
-fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
+/// `INTER_AREA` for other factors). Leftover rows and columns are dropped, as `w // factor` does;
+/// `spare` donates its buffer.
+pub fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
     let f = factor.max(1) as usize;
     let (sw, sh) = (w / f, h / f);
