@@ -6,8 +6,8 @@
 //! with a cost limit), [`track`] (one lifecycle enum), [`tracker`] (the numbered `update()` steps),
 //! [`config`] (presets + TOML), [`gmc`] (camera motion: measured from the frames, applied to
 //! the track states), [`foot`] (the worker's foot point and its pixel covariance, consumed by the
-//! 3D stage), [`detection`] (input type), [`io`] (MOTChallenge and JSONL files) and [`mot_metrics`] (CLEAR-MOT, identity metrics
-//! and HOTA with py-motmetrics' conventions).
+//! 3D stage), [`detection`] (input type), [`io`] (MOTChallenge and JSONL files) and
+//! [`mot_metrics`] (CLEAR-MOT, identity metrics and HOTA with py-motmetrics' conventions).
 //!
 //! How it is measured (all on the shared MOT15 sequences, same public detections):
 //! - `cargo run --release -p sitetwin-tracking --example mot15 -- paper default --offline` prints

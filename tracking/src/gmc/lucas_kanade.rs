@@ -284,7 +284,7 @@ impl LucasKanade {
             let (a11, a12, a22) = gradient_matrix(&self.window_ix, &self.window_iy);
             let min_eigen = (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / (2.0 * area);
             let det = a11 * a22 - a12 * a12;
-            if !(min_eigen >= cfg.min_eigen) || det <= f32::EPSILON {
+            if min_eigen.is_nan() || min_eigen < cfg.min_eigen || det <= f32::EPSILON {
                 if level == 0 {
                     return None;
                 }

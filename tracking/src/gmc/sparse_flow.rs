@@ -253,7 +253,7 @@ pub fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
         let mut sums = vec![0u32; sw];
         for y in 0..sh {
             sums.fill(0);
-            for row in &px[y * f * w..(y * f + f) * w].chunks_exact(w).collect::<Vec<_>>() {
+            for row in px[y * f * w..(y * f + f) * w].chunks_exact(w) {
                 for (s, block) in sums.iter_mut().zip(row.chunks_exact(f)) {
                     *s += block.iter().map(|&v| v as u32).sum::<u32>();
                 }

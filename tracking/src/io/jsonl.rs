@@ -36,11 +36,21 @@ struct Line {
 /// The line's `motion`: exactly `[[a, b, tx], [c, d, ty]]`, all finite.
 fn motion(raw: Option<Vec<Vec<f64>>>, name: &str, line: usize) -> Result<Option<Affine2>> {
     let Some(rows) = raw else { return Ok(None) };
-    let shape = |m: String| TrackingError::parse(name, line, format!("motion must be [[a,b,tx],[c,d,ty]]: {m}"));
-    let rows: [Vec<f64>; 2] = rows.try_into().map_err(|r: Vec<Vec<f64>>| shape(format!("{} rows", r.len())))?;
+    let shape = |m: String| {
+        TrackingError::parse(
+            name,
+            line,
+            format!("motion must be [[a,b,tx],[c,d,ty]]: {m}"),
+        )
+    };
+    let rows: [Vec<f64>; 2] = rows
+        .try_into()
+        .map_err(|r: Vec<Vec<f64>>| shape(format!("{} rows", r.len())))?;
     let mut m = [[0.0; 3]; 2];
     for (k, (row, out)) in rows.into_iter().zip(&mut m).enumerate() {
-        *out = row.try_into().map_err(|r: Vec<f64>| shape(format!("row {k} has {} numbers", r.len())))?;
+        *out = row
+            .try_into()
+            .map_err(|r: Vec<f64>| shape(format!("row {k} has {} numbers", r.len())))?;
     }
     if !m.iter().flatten().all(|v| v.is_finite()) {
         return Err(shape(format!("{m:?} is not finite")));
@@ -183,12 +193,21 @@ pub fn to_line(camera: &str, frame: &FrameDetections) -> Result<String> {
     };
     let finite = |v: f64| v.is_finite();
     let all_finite = line.t.is_none_or(finite)
-        && line.motion.is_none_or(|m| m.iter().flatten().copied().all(finite))
-        && line.detections.iter().all(|d| d.bbox.iter().copied().all(finite) && finite(d.score));
+        && line
+            .motion
+            .is_none_or(|m| m.iter().flatten().copied().all(finite))
+        && line
+            .detections
+            .iter()
+            .all(|d| d.bbox.iter().copied().all(finite) && finite(d.score));
     if !all_finite {
-        return Err(TrackingError::Input(format!("camera {camera:?} frame {}: a non-finite value cannot be written as JSON", frame.frame)));
+        return Err(TrackingError::Input(format!(
+            "camera {camera:?} frame {}: a non-finite value cannot be written as JSON",
+            frame.frame
+        )));
     }
-    serde_json::to_string(&line).map_err(|e| TrackingError::Input(format!("camera {camera:?} frame {}: {e}", frame.frame)))
+    serde_json::to_string(&line)
+        .map_err(|e| TrackingError::Input(format!("camera {camera:?} frame {}: {e}", frame.frame)))
 }
 
 /// Parses the JSONL text and returns the frames of `camera` (or of the only camera in the file).
@@ -282,16 +301,38 @@ mod tests {
         let text = r#"{"camera":"a","frame":3,"t":0.3,"detections":[{"bbox":[0,0,10,20],"score":0.9,"class":"person"}],"motion":[[1.0001,-0.002,3.5],[0.002,1.0001,-1.25]]}
 {"camera":"a","frame":4,"detections":[]}"#;
         let frames = parse(text, "d", None).unwrap();
-        assert_eq!(frames[0].motion, Some(Affine2([[1.0001, -0.002, 3.5], [0.002, 1.0001, -1.25]])));
+        assert_eq!(
+            frames[0].motion,
+            Some(Affine2([[1.0001, -0.002, 3.5], [0.002, 1.0001, -1.25]]))
+        );
         assert_eq!(frames[1].motion, None);
-        let again: Vec<FrameDetections> = frames.iter().map(|f| to_line("a", f).unwrap()).flat_map(|l| parse(&l, "again", None).unwrap()).collect();
+        let again: Vec<FrameDetections> = frames
+            .iter()
+            .map(|f| to_line("a", f).unwrap())
+            .flat_map(|l| parse(&l, "again", None).unwrap())
+            .collect();
         assert_eq!(again, frames);
-        assert!(!to_line("a", &frames[1]).unwrap().contains("motion"), "no motion, no field");
+        assert!(
+            !to_line("a", &frames[1]).unwrap().contains("motion"),
+            "no motion, no field"
+        );
         for (bad, why) in [
-            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0]]}"#, "[[a,b,tx],[c,d,ty]]: 1 rows"),
-            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0,0],[0,1,0]]}"#, "row 0 has 4 numbers"),
-            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,"x"],[0,1,0]]}"#, "invalid type"),
-            (r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,1e999],[0,1,0]]}"#, "out of range"),
+            (
+                r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0]]}"#,
+                "[[a,b,tx],[c,d,ty]]: 1 rows",
+            ),
+            (
+                r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,0,0],[0,1,0]]}"#,
+                "row 0 has 4 numbers",
+            ),
+            (
+                r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,"x"],[0,1,0]]}"#,
+                "invalid type",
+            ),
+            (
+                r#"{"camera":"a","frame":1,"detections":[],"motion":[[1,0,1e999],[0,1,0]]}"#,
+                "out of range",
+            ),
         ] {
             let err = parse(bad, "d", None).unwrap_err().to_string();
             assert!(err.starts_with("d:1:") && err.contains(why), "{bad}: {err}");
