@@ -52,10 +52,11 @@ fn identical_frames_give_the_identity() {
 
 #[test]
 fn an_object_moving_on_its_own_is_masked_out_by_its_detection_box() {
-    let camera = about(0.0, 1.0, (0.0, 0.0), (4.0, -2.0));
-    // A large (200×150) object that moves (+4, +3) px relative to the scene: with the camera's
-    // (4, −2) its image moves (8, 1). Its contrast dwarfs the scene's, so unmasked it gets the
-    // strongest corners, and its motion is close enough to the camera's to pass as inliers.
+    let camera = about(0.6, 1.0, (320.0, 180.0), (4.3, -2.2));
+    // The camera turns 0.6° and shifts by a fraction of a pixel. A large (200×150) object moves
+    // (8, 1) px in the image, about (4, 3) px more than the scene around it. Its contrast dwarfs
+    // the scene's, so unmasked it gets the strongest corners, and its motion is close enough to the
+    // camera's to pass as inliers.
     let box0 = BBox { x1: 220.0, y1: 110.0, x2: 420.0, y2: 260.0 };
     let box1 = BBox { x1: box0.x1 + 8.0, y1: box0.y1 + 1.0, x2: box0.x2 + 8.0, y2: box0.y2 + 1.0 };
     let f0 = render(&Affine2::IDENTITY, Some((box0, (0.0, 0.0))));

@@ -43,7 +43,7 @@ pub struct SparseFlowConfig {
     /// Detection boxes are grown by this many full-resolution pixels on every side before masking,
     /// and tracked corners landing in a grown box of the current frame are dropped. Default 20:
     /// half the 21-px window at downscale 2, so no corner's window reaches into the object (in the
-    /// masking test a 4 px margin left 0.33 px of error from windows half on the object, 20 none).
+    /// masking test a 4 px margin left 0.38 px of error from windows half on the object, 20 px 0.01).
     pub box_margin: f64,
     /// Fewer tracked pairs than this → identity. Default 5 (BoT-SORT fits only above 4).
     pub min_pairs: usize,
