@@ -43,7 +43,7 @@ pub struct SparseFlowConfig {
     /// Detection boxes are grown by this many full-resolution pixels on every side before masking,
     /// and tracked corners landing in a grown box of the current frame are dropped. Default 20:
     /// half the 21-px window at downscale 2, so no corner's window reaches into the object (in the
-    /// masking test a 4 px margin left 0.33 px of error from windows half on the object, 20 none).
+    /// masking test a 4 px margin left 0.38 px of error from windows half on the object, 20 px 0.01).
     pub box_margin: f64,
     /// Fewer tracked pairs than this → identity. Default 5 (BoT-SORT fits only above 4).
     pub min_pairs: usize,
@@ -236,8 +236,9 @@ fn grown(b: &BBox, margin: f64) -> BBox {
 
 /// `frame` shrunk by an integer factor, each output pixel the rounded mean of its `factor²` block
 /// (for factor 2 the same as OpenCV's `resize(…, INTER_LINEAR)` to half size, which BoT-SORT uses;
-/// `INTER_AREA` for other factors). Leftover rows and columns are dropped, as `w // factor` does.
-fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
+/// `INTER_AREA` for other factors). Leftover rows and columns are dropped, as `w // factor` does;
+/// `spare` donates its buffer.
+pub fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
     let f = factor.max(1) as usize;
     let (sw, sh) = (w / f, h / f);
@@ -252,7 +253,7 @@ fn shrink(frame: &GrayImage, factor: u32, spare: GrayImage) -> GrayImage {
         let mut sums = vec![0u32; sw];
         for y in 0..sh {
             sums.fill(0);
-            for row in &px[y * f * w..(y * f + f) * w].chunks_exact(w).collect::<Vec<_>>() {
+            for row in px[y * f * w..(y * f + f) * w].chunks_exact(w) {
                 for (s, block) in sums.iter_mut().zip(row.chunks_exact(f)) {
                     *s += block.iter().map(|&v| v as u32).sum::<u32>();
                 }
