@@ -21,3 +21,4 @@ pub mod storage;
 pub mod synth;
 pub mod timestamps;
 pub mod twin;
+pub mod video;
