@@ -13,6 +13,7 @@ use crate::jobs::Jobs;
 use crate::metrics::Metrics;
 use crate::objects::{ObjectStore, StoreConfig};
 use crate::storage::{Db, tokens};
+use crate::vision::{DetectorService, Vision};
 
 /// Opens storage and builds the application state (also used by tests, which serve it themselves).
 pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
@@ -52,7 +53,35 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
         tracing::info!(again, failed, "recovered unfinished registration jobs");
     }
     let ingest = start_ingest(&db, &config, changes.clone(), live.clone(), objects.clone(), maps.clone()).await?;
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations })
+    let vision = start_vision(&db, &config, ingest.clone()).await?;
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations, vision })
+}
+
+/// The detector (its models loaded off the executor: they may be large) and a feed for every stored
+/// camera with a `video` entry.
+async fn start_vision(db: &Db, config: &ServerConfig, ingest: Arc<Ingest>) -> Result<Arc<Vision>, String> {
+    let detector = match config.detector.clone() {
+        None => None,
+        Some(settings) => {
+            let service = tokio::task::spawn_blocking(move || DetectorService::start(settings)).await.map_err(|e| e.to_string())??;
+            tracing::info!(detector = ?service.summary(), "detector ready");
+            Some(service)
+        }
+    };
+    let vision = Vision::new(detector, ingest, crate::video::SourceOptions::default());
+    let mut feeds = 0;
+    for site in crate::storage::sites::list(db).await.map_err(|e| e.to_string())? {
+        for camera in crate::storage::cameras::list_for_site(db, &site.id).await.map_err(|e| e.to_string())? {
+            if camera.record.video.is_some() {
+                vision.sync(&camera);
+                feeds += 1;
+            }
+        }
+    }
+    if feeds > 0 {
+        tracing::info!(feeds, "started the video feeds of stored cameras");
+    }
+    Ok(vision)
 }
 
 /// The ingest service, its consumer of fused steps (live clients first, then the object store), and

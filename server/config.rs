@@ -29,6 +29,8 @@ pub struct ServerConfig {
     pub position_retention: Option<Duration>,
     /// How many registration jobs run at once (default 1: each one already uses every core).
     pub registration_workers: usize,
+    /// The detector run on cameras that send images (`None`: such cameras are told it is missing).
+    pub detector: Option<crate::vision::DetectorSettings>,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -48,6 +50,7 @@ impl ServerConfig {
             pipeline: crate::ingest::RunnerConfig::default(),
             position_retention: Some(crate::objects::DEFAULT_RETENTION),
             registration_workers: 1,
+            detector: None,
         }
     }
 

@@ -22,3 +22,4 @@ pub mod synth;
 pub mod timestamps;
 pub mod twin;
 pub mod video;
+pub mod vision;

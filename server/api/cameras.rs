@@ -139,6 +139,7 @@ async fn checked_row(state: &AppState, id: String, site_id: &str, params: &Calib
 /// After a stored change: tell the live pipeline, and log what the calibration gave.
 fn stored(state: &AppState, row: &CameraRow, what: &'static str) {
     state.changes.cameras_changed(&row.site_id);
+    state.vision.sync(row);
     tracing::info!(camera = %row.id, site = %row.site_id, name = %row.name, source = %row.report.source, rmse_px = ?row.report.rmse_px, "{what} camera");
 }
 
@@ -235,5 +236,6 @@ async fn delete_camera(
         return Err(ApiError::not_found(format!("no camera with id `{id}`")));
     }
     state.changes.cameras_changed(&row.site_id);
+    state.vision.remove(&row.id);
     Ok(StatusCode::NO_CONTENT)
 }

@@ -78,6 +78,12 @@ impl ApiError {
         Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", "the database is unavailable; try again shortly")
     }
 
+    /// 503: this server was started without what the request needs (a detector); the detail says
+    /// which flag to set.
+    pub fn not_configured(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::SERVICE_UNAVAILABLE, "not-configured", detail)
+    }
+
     /// The status code.
     pub fn status(&self) -> StatusCode {
         self.status

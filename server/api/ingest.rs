@@ -103,6 +103,8 @@ fn ack(state: &AppState, site_id: &str, s: Submitted) -> IngestAck {
 /// A camera's detection stream over websocket. Send text messages of one or more detection lines;
 /// each message is answered with `{"type":"ack","accepted":n,"duplicates":k}` once its good lines
 /// are durable, and each bad line with `{"type":"error","line":k,"detail":…}` (the stream goes on).
+/// A binary message is one JPEG frame for the server's detector, timed on arrival, answered with
+/// `{"type":"frame","t":…,"dropped":n}` (frames replaced before detection so far) or an error.
 #[utoipa::path(get, path = "/api/v1/cameras/{cid}/ingest", tag = "ingest",
     params(("cid" = String, Path, description = "camera id"), IngestParams),
     responses((status = 101, description = "switching to the websocket protocol"), (status = 400, body = Problem),
@@ -116,16 +118,17 @@ async fn ingest_socket(
 ) -> Result<Response, ApiError> {
     let camera = require_camera(&state, &cid).await?;
     let upgrade = websocket(upgrade)?;
-    Ok(upgrade.max_message_size(MAX_MESSAGE_BYTES).on_upgrade(move |socket| ingest_session(socket, state, camera.site_id, camera.id, camera.name)))
+    Ok(upgrade.max_message_size(MAX_MESSAGE_BYTES).on_upgrade(move |socket| ingest_session(socket, state, camera)))
 }
 
-async fn ingest_session(mut socket: WebSocket, state: AppState, site_id: String, camera_id: String, camera_name: String) {
+async fn ingest_session(mut socket: WebSocket, state: AppState, camera: crate::storage::cameras::CameraRow) {
+    let (site_id, camera_id, camera_name) = (camera.site_id.clone(), camera.id.clone(), camera.name.clone());
     while let Some(Ok(message)) = socket.recv().await {
         let text = match message {
             Message::Text(t) => t,
             Message::Close(_) => break,
-            Message::Binary(_) => {
-                let reply = error_message(&LineError { line: 0, detail: "send detection lines as text messages".into() });
+            Message::Binary(jpeg) => {
+                let reply = pushed_frame(&state, &camera, jpeg).await;
                 if socket.send(Message::text(reply)).await.is_err() {
                     break;
                 }
@@ -156,6 +159,19 @@ async fn ingest_session(mut socket: WebSocket, state: AppState, site_id: String,
                 return;
             }
         }
+    }
+}
+
+/// A JPEG frame that came as a binary message: decoded, timed now, put in the camera's slot.
+async fn pushed_frame(state: &AppState, camera: &crate::storage::cameras::CameraRow, jpeg: Bytes) -> String {
+    let t = crate::timestamps::seconds(crate::timestamps::now_micros());
+    let pushed = match super::video::decode_frame(jpeg, camera).await {
+        Ok(image) => state.vision.push(camera, t, image).map_err(|e| e.to_string()),
+        Err(e) => Err(e),
+    };
+    match pushed {
+        Ok(dropped) => serde_json::json!({"type": "frame", "t": t, "dropped": dropped}).to_string(),
+        Err(detail) => serde_json::json!({"type": "error", "detail": detail}).to_string(),
     }
 }
 

@@ -18,6 +18,7 @@ pub mod sites;
 mod tokens;
 mod trajectory;
 mod upload;
+mod video;
 mod web;
 
 use std::sync::Arc;
@@ -59,6 +60,8 @@ pub struct AppState {
     pub maps: Arc<crate::map::SiteMaps>,
     /// The registration job runner.
     pub registrations: Arc<crate::jobs::registrations::Registrations>,
+    /// Cameras that send images: their feeds and the detector they share.
+    pub vision: Arc<crate::vision::Vision>,
 }
 
 #[derive(OpenApi)]
@@ -94,6 +97,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(map::router())
         .merge(tokens::router())
         .merge(ingest::router())
+        .merge(video::router())
         .merge(objects::router())
         .merge(trajectory::router())
         .split_for_parts()

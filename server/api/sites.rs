@@ -190,6 +190,7 @@ async fn delete_site(
     // Live clients of the site close; the live pipeline drops the site's cameras.
     state.live.close_site(&id);
     state.ingest.forget(&id);
+    state.vision.forget_site(&id);
     state.changes.cameras_changed(&id);
     let mut dirs: Vec<_> = clouds.iter().map(|c| state.files.cloud_dir(c)).collect();
     dirs.push(state.files.map_dir(&id));

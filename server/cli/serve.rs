@@ -50,6 +50,73 @@ pub struct ServeArgs {
     /// Fusion step of the live pipeline, seconds (0: a step at each distinct input timestamp).
     #[arg(long, env = "SITETWIN_FUSION_STEP", default_value_t = 0.1)]
     pub fusion_step: f64,
+    #[command(flatten)]
+    pub detector: DetectorArgs,
+}
+
+/// The detector for cameras that send images (`video` entries, pushed JPEG frames).
+#[derive(Debug, Clone, clap::Args)]
+pub struct DetectorArgs {
+    /// YOLOv8/YOLO11 ONNX model (detect or pose layout) to run on camera images; without it the
+    /// server takes detections only.
+    #[arg(long, env = "SITETWIN_DETECTOR_MODEL")]
+    pub detector_model: Option<PathBuf>,
+    /// ONNX Runtime library (`libonnxruntime.so.*`; `bash scripts/onnx_venv.sh` fetches one);
+    /// default: `ORT_DYLIB_PATH`.
+    #[arg(long, env = "SITETWIN_ONNX_RUNTIME")]
+    pub onnx_runtime: Option<PathBuf>,
+    /// Smallest detection score kept.
+    #[arg(long, env = "SITETWIN_DETECTOR_CONF", default_value_t = 0.25)]
+    pub detector_conf: f32,
+    /// IoU above which non-maximum suppression drops the weaker of two boxes of one class.
+    #[arg(long, env = "SITETWIN_DETECTOR_IOU", default_value_t = 0.7)]
+    pub detector_iou: f32,
+    /// Keep only these classes (comma-separated names, e.g. `person`); default: every class.
+    #[arg(long, env = "SITETWIN_DETECTOR_CLASSES", value_delimiter = ',')]
+    pub detector_classes: Option<Vec<String>>,
+    /// Detector worker threads, each with its own session.
+    #[arg(long, env = "SITETWIN_DETECTOR_WORKERS", default_value_t = 1)]
+    pub detector_workers: usize,
+    /// Threads inside each session (ONNX Runtime intra-op threads).
+    #[arg(long, env = "SITETWIN_DETECTOR_THREADS", default_value_t = 2)]
+    pub detector_threads: usize,
+    /// Appearance (ReID) ONNX model run on every detection's crop, for the tracker's appearance cue.
+    #[arg(long, env = "SITETWIN_REID_MODEL")]
+    pub reid_model: Option<PathBuf>,
+}
+
+impl DetectorArgs {
+    /// The detector settings, `None` without a model; errors on a ReID model without a detector.
+    pub fn settings(&self) -> Result<Option<crate::vision::DetectorSettings>, String> {
+        let Some(model) = &self.detector_model else {
+            if self.reid_model.is_some() {
+                return Err("--reid-model needs --detector-model: appearance is computed on the detector's boxes".into());
+            }
+            return Ok(None);
+        };
+        if !(0.0..=1.0).contains(&self.detector_conf) || !(0.0..=1.0).contains(&self.detector_iou) {
+            return Err("--detector-conf and --detector-iou must lie in [0, 1]".into());
+        }
+        if self.detector_workers == 0 || self.detector_threads == 0 {
+            return Err("--detector-workers and --detector-threads must be at least 1".into());
+        }
+        let detector = sitetwin_tracking::detector::DetectorConfig {
+            model: model.clone(),
+            runtime: self.onnx_runtime.clone(),
+            conf_threshold: self.detector_conf,
+            iou_threshold: self.detector_iou,
+            classes: self.detector_classes.clone(),
+            intra_threads: self.detector_threads,
+            ..Default::default()
+        };
+        let reid = self.reid_model.as_ref().map(|m| sitetwin_tracking::detector::ReidConfig {
+            model: m.clone(),
+            runtime: self.onnx_runtime.clone(),
+            intra_threads: self.detector_threads,
+            ..Default::default()
+        });
+        Ok(Some(crate::vision::DetectorSettings { detector, reid, workers: self.detector_workers }))
+    }
 }
 
 /// A parsed `--position-retention` (`None`: keep forever).
@@ -62,7 +129,7 @@ fn retention_arg(text: &str) -> Result<RetentionArg, String> {
 
 impl ServeArgs {
     /// The server configuration these flags describe.
-    pub fn config(&self) -> ServerConfig {
+    pub fn config(&self) -> Result<ServerConfig, String> {
         let mut c = ServerConfig::new(&self.storage.data_dir);
         c.bind = self.bind;
         c.database_url = self.storage.database_url.clone();
@@ -73,7 +140,8 @@ impl ServeArgs {
         c.pipeline.reorder_window = self.reorder_window;
         c.pipeline.fusion_step = (self.fusion_step != 0.0).then_some(self.fusion_step);
         c.worker_exe = std::env::current_exe().ok();
-        c
+        c.detector = self.detector.settings()?;
+        Ok(c)
     }
 }
 
@@ -93,7 +161,7 @@ pub fn runtime() -> Result<tokio::runtime::Runtime, CliError> {
 /// Runs `sitetwin serve`.
 pub fn run(args: &ServeArgs) -> Result<(), CliError> {
     init_logging(&args.log)?;
-    let config = args.config();
+    let config = args.config().map_err(CliError::BadInput)?;
     config.validate().map_err(CliError::BadInput)?;
     runtime()?.block_on(crate::app::serve(config)).map_err(CliError::Failed)
 }
