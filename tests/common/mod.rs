@@ -2,6 +2,7 @@
 //! sent straight into the router (no network), and the location of the shared real data.
 #![allow(dead_code)]
 
+pub mod vision;
 pub mod ws;
 
 use std::path::{Path, PathBuf};
@@ -139,7 +140,8 @@ impl TestApp {
         let value = if body.is_empty() {
             serde_json::Value::Null
         } else {
-            serde_json::from_slice(&body).unwrap_or_else(|e| panic!("not JSON ({e}), content-type {:?}: {}", headers.get("content-type"), String::from_utf8_lossy(&body)))
+            serde_json::from_slice(&body)
+                .unwrap_or_else(|e| panic!("not JSON ({e}), content-type {:?}: {}", headers.get("content-type"), String::from_utf8_lossy(&body)))
         };
         if status.is_client_error() || status.is_server_error() {
             assert_eq!(
@@ -171,12 +173,7 @@ fn list(dir: &Path) -> Vec<PathBuf> {
 
 /// A JSON request.
 pub fn json_request(method: &str, uri: &str, body: serde_json::Value) -> Request<Body> {
-    Request::builder()
-        .method(method)
-        .uri(uri)
-        .header("content-type", "application/json")
-        .body(Body::from(body.to_string()))
-        .expect("request")
+    Request::builder().method(method).uri(uri).header("content-type", "application/json").body(Body::from(body.to_string())).expect("request")
 }
 
 /// A body-less request.
@@ -186,8 +183,7 @@ pub fn request(method: &str, uri: &str) -> Request<Body> {
 
 /// A raw upload, sent in 64 KiB pieces as a client streaming a file would.
 pub fn upload_request(uri: &str, bytes: Vec<u8>) -> Request<Body> {
-    let chunks: Vec<Result<bytes::Bytes, std::io::Error>> =
-        bytes.chunks(64 << 10).map(|c| Ok(bytes::Bytes::copy_from_slice(c))).collect();
+    let chunks: Vec<Result<bytes::Bytes, std::io::Error>> = bytes.chunks(64 << 10).map(|c| Ok(bytes::Bytes::copy_from_slice(c))).collect();
     Request::builder()
         .method("POST")
         .uri(uri)
@@ -209,9 +205,8 @@ fn futures_stream(items: Vec<Result<bytes::Bytes, std::io::Error>>) -> impl futu
 
 /// The shared real data (`../shared/data` beside the repository, or $SITETWIN_SHARED_DATA).
 pub fn shared_data() -> Option<PathBuf> {
-    let p = std::env::var_os("SITETWIN_SHARED_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let p =
+        std::env::var_os("SITETWIN_SHARED_DATA").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
     if p.is_dir() {
         Some(p)
     } else {
