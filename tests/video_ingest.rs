@@ -57,6 +57,18 @@ async fn without_a_detector_the_server_says_what_is_missing() {
     let (s, v) = app.json(request("GET", &format!("/api/v1/cameras/{pulled}/video"))).await;
     assert_eq!((s.as_u16(), v["state"].as_str()), (200, Some("needs a detector")), "{v}");
 
+    // Stream credentials are never shown, and an entry sent back as shown keeps them.
+    let (s, shown) = app.json(json_request("PUT", &format!("/api/v1/cameras/{pulled}"), camera_entry("gate", Some(json!({"url": "rtsp://admin:s3cret@127.0.0.1:9/x"}))))).await;
+    assert_eq!(s, 200, "{shown}");
+    assert_eq!(shown["entry"]["video"]["url"], "rtsp://***@127.0.0.1:9/x", "{shown}");
+    let (s, again) = app.json(json_request("PUT", &format!("/api/v1/cameras/{pulled}"), shown["entry"].clone())).await;
+    assert_eq!(s, 200, "{again}");
+    let stored = sitetwin::storage::cameras::get(&app.state.db, &pulled).await.unwrap().unwrap();
+    assert_eq!(stored.record.video.unwrap().url.as_deref(), Some("rtsp://admin:s3cret@127.0.0.1:9/x"));
+    let moved = camera_entry("gate", Some(json!({"url": "rtsp://***@10.0.0.9/x"})));
+    let (s, v) = app.json(json_request("PUT", &format!("/api/v1/cameras/{pulled}"), moved)).await;
+    assert_eq!(s, 422, "a placeholder for another url stands for no known password: {v}");
+
     // A bad stream url is refused when the camera is stored, not when it is first pulled.
     let site = app.new_site("bad-url").await;
     let (s, v) =

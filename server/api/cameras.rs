@@ -23,6 +23,7 @@ use super::sites::{require_site, validate_name};
 use crate::storage::cameras::{self, CameraRow};
 use crate::timestamps::{now_micros, rfc3339};
 use crate::twin::camera_setup::{self, CalibrationReport};
+use crate::video::redact_url;
 
 /// Most correspondences one entry may carry (clicked points are tens, not thousands).
 pub const MAX_CORRESPONDENCES: usize = 1000;
@@ -73,12 +74,41 @@ impl From<CameraRow> for Camera {
             id: r.id,
             site_id: r.site_id,
             name: r.name,
-            entry: r.record,
+            entry: without_credentials(r.record),
             intrinsics: r.intrinsics,
             extrinsics: r.extrinsics,
             calibration: r.report,
         }
     }
+}
+
+/// The entry as shown: a stream url's user and password are replaced by `***` (a viewer token may
+/// read cameras; it must not learn the cameras' passwords).
+fn without_credentials(mut record: CameraRecord) -> CameraRecord {
+    if let Some(url) = record.video.as_mut().and_then(|v| v.url.as_mut()) {
+        *url = redact_url(url);
+    }
+    record
+}
+
+/// An entry sent back as it was shown keeps the stored credentials: a url equal to the stored one
+/// once redacted is the stored one. Any other url still holding the `***` placeholder is refused,
+/// since the server cannot know the password it stands for.
+fn with_stored_credentials(mut record: CameraRecord, old: Option<&CameraRow>) -> Result<CameraRecord, ApiError> {
+    let Some(url) = record.video.as_mut().and_then(|v| v.url.as_mut()) else { return Ok(record) };
+    let stored = old.and_then(|o| o.record.video.as_ref()).and_then(|v| v.url.as_ref());
+    if let Some(stored) = stored
+        && redact_url(stored) == *url
+    {
+        *url = stored.clone();
+        return Ok(record);
+    }
+    if url.contains("***@") {
+        return Err(ApiError::unprocessable(
+            "the video url's credentials are the `***` placeholder the API shows: give the url with its user and password",
+        ));
+    }
+    Ok(record)
 }
 
 /// Calibration settings of a create or replace.
@@ -169,6 +199,7 @@ async fn create_camera(
     ApiJson(record): ApiJson<CameraRecord>,
 ) -> Result<impl IntoResponse, ApiError> {
     require_site(&state, &site_id).await?;
+    let record = with_stored_credentials(record, None)?;
     let row = checked_row(&state, crate::ids::new_id("cam"), &site_id, &params, record, None).await?;
     cameras::insert(&state.db, &row).await?;
     stored(&state, &row, "stored");
@@ -213,6 +244,7 @@ async fn put_camera(
     ApiJson(record): ApiJson<CameraRecord>,
 ) -> Result<axum::Json<Camera>, ApiError> {
     let old = require_camera(&state, &id).await?;
+    let record = with_stored_credentials(record, Some(&old))?;
     let mut row = checked_row(&state, id.clone(), &old.site_id, &params, record, Some(&id)).await?;
     row.created_us = old.created_us;
     row.updated_us = row.updated_us.max(old.updated_us);
