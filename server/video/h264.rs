@@ -83,16 +83,40 @@ impl Yuv420<'_> {
             let y_row = &self.y[row * self.y_stride..][..w];
             let u_row = &self.u[(row / 2) * self.u_stride..][..cw];
             let v_row = &self.v[(row / 2) * self.v_stride..][..cw];
-            for (col, (px, &luma)) in out.chunks_exact_mut(3).zip(y_row).enumerate() {
-                let y = (i32::from(luma) - 16) * C_Y + HALF;
-                let u = i32::from(u_row[col / 2]) - 128;
-                let v = i32::from(v_row[col / 2]) - 128;
-                px[0] = clamp_u8((y + C_RV * v) >> 16);
-                px[1] = clamp_u8((y - C_GU * u - C_GV * v) >> 16);
-                px[2] = clamp_u8((y + C_BU * u) >> 16);
+            // Two pixels share one chroma sample: work in pairs (zip, no indexing, so the loop has
+            // no bounds checks), then the odd last column if there is one.
+            let pairs = out.chunks_exact_mut(6).zip(y_row.chunks_exact(2)).zip(u_row.iter().zip(v_row));
+            for ((px, luma), (&u, &v)) in pairs {
+                let chroma = Chroma::new(u, v);
+                chroma.write(luma[0], &mut px[0..3]);
+                chroma.write(luma[1], &mut px[3..6]);
+            }
+            if w % 2 == 1 {
+                Chroma::new(u_row[cw - 1], v_row[cw - 1]).write(y_row[w - 1], &mut out[3 * (w - 1)..]);
             }
         }
         RgbImage::new(w as u32, h as u32, rgb).map_err(|e| VideoError::H264(e.to_string()))
+    }
+}
+
+/// The chroma terms of one Cb/Cr sample, shared by the pixels it covers.
+struct Chroma {
+    r: i32,
+    g: i32,
+    b: i32,
+}
+
+impl Chroma {
+    fn new(u: u8, v: u8) -> Self {
+        let (u, v) = (i32::from(u) - 128, i32::from(v) - 128);
+        Chroma { r: C_RV * v, g: -C_GU * u - C_GV * v, b: C_BU * u }
+    }
+
+    fn write(&self, luma: u8, px: &mut [u8]) {
+        let y = (i32::from(luma) - 16) * C_Y + HALF;
+        px[0] = clamp_u8((y + self.r) >> 16);
+        px[1] = clamp_u8((y + self.g) >> 16);
+        px[2] = clamp_u8((y + self.b) >> 16);
     }
 }
 
@@ -124,6 +148,21 @@ mod tests {
                 assert!((got[c] as i32 - want[c] as i32).abs() <= 2, "{got:?} vs {want:?}");
             }
         }
+    }
+
+    #[test]
+    fn odd_sizes_use_the_last_chroma_sample() {
+        // 3×3: chroma 2×2; the last column and row take the second sample.
+        let y = [126u8; 9];
+        let (u, v) = ([128u8, 128, 128, 90], [128u8, 128, 128, 240]);
+        let planes = Yuv420 { y: &y, u: &u, v: &v, y_stride: 3, u_stride: 2, v_stride: 2, width: 3, height: 3 };
+        let image = planes.to_rgb_bt601_limited().unwrap();
+        assert_eq!(image.pixel(0, 0), [128, 128, 128]);
+        assert_eq!(image.pixel(1, 1), [128, 128, 128]);
+        // Cb 90, Cr 240 on mid grey: R saturates, B = 128 − 2.017·38 ≈ 51.
+        let corner = image.pixel(2, 2);
+        assert!(corner[0] == 255 && (corner[2] as i32 - 51).abs() <= 1, "{corner:?}");
+        assert_eq!(image.pixel(2, 0), [128, 128, 128]);
     }
 
     #[test]
