@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs what the video tests' RTSP test server (scripts/rtsp_test_server.py) needs: GStreamer's RTSP
+# server with its GObject introspection data, Debian's python3-gi, and the plugins for appsrc,
+# videoconvert, x264enc (ugly) and rtph264pay (good). Idempotent: exits at once when all are present.
+# `.ci/run` calls it before `cargo test --test video_sources`.
+set -euo pipefail
+
+packages=(
+    gir1.2-gst-rtsp-server-1.0
+    python3-gi
+    gstreamer1.0-tools
+    gstreamer1.0-plugins-base
+    gstreamer1.0-plugins-good
+    gstreamer1.0-plugins-ugly
+    gstreamer1.0-plugins-bad
+)
+
+missing=()
+for p in "${packages[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing+=("$p")
+    fi
+done
+if [ ${#missing[@]} -eq 0 ]; then
+    exit 0
+fi
+
+echo "video_env: installing ${missing[*]}" >&2
+sudo_cmd=()
+if [ "$(id -u)" -ne 0 ]; then
+    sudo_cmd=(sudo)
+fi
+DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y --no-install-recommends "${missing[@]}" >&2
