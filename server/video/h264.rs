@@ -143,9 +143,9 @@ mod tests {
         let red = convert_one(81, 90, 240);
         let green = convert_one(145, 54, 34);
         let blue = convert_one(41, 240, 110);
-        for (got, want) in [(red, [255, 0, 0]), (green, [0, 255, 0]), (blue, [0, 0, 255])] {
+        for (got, want) in [(red, [255u8, 0, 0]), (green, [0, 255, 0]), (blue, [0, 0, 255])] {
             for c in 0..3 {
-                assert!((got[c] as i32 - want[c] as i32).abs() <= 2, "{got:?} vs {want:?}");
+                assert!((i32::from(got[c]) - i32::from(want[c])).abs() <= 2, "{got:?} vs {want:?}");
             }
         }
     }
@@ -194,10 +194,10 @@ mod tests {
         let mut decoder = H264Decoder::new().unwrap();
         let image = decoder.decode(&bitstream).unwrap().expect("a picture");
         assert_eq!((image.width(), image.height()), (64, 48));
-        for (x, y, want) in [(8, 8, [220, 40, 40]), (50, 40, [30, 30, 160])] {
+        for (x, y, want) in [(8, 8, [220u8, 40, 40]), (50, 40, [30, 30, 160])] {
             let got = image.pixel(x, y);
             for c in 0..3 {
-                assert!((got[c] as i32 - want[c] as i32).abs() <= 8, "({x},{y}) {got:?} vs {want:?}");
+                assert!((i32::from(got[c]) - i32::from(want[c])).abs() <= 8, "({x},{y}) {got:?} vs {want:?}");
             }
         }
     }
