@@ -51,7 +51,7 @@ pub const MAX_VIDEO_URL_LEN: usize = 2048;
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct VideoSettings {
-    /// `rtsp://…` (H.264) or `http(s)://…` (MJPEG) the server pulls from; absent: the camera pushes
+    /// `rtsp://…` (H.264) or `http://…` (MJPEG) the server pulls from; absent: the camera pushes
     /// JPEG frames to the server.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub url: Option<String>,
@@ -74,8 +74,9 @@ impl VideoSettings {
         }
         let scheme = url.split_once("://").map(|(s, _)| s.to_ascii_lowercase());
         match scheme.as_deref() {
-            Some("rtsp" | "http" | "https") if url.split_once("://").is_some_and(|(_, rest)| !rest.is_empty()) => Ok(()),
-            _ => Err("the video url must start with rtsp:// (H.264 over RTSP) or http(s):// (MJPEG); leave it out to push JPEG frames".into()),
+            Some("rtsp" | "http") if url.split_once("://").is_some_and(|(_, rest)| !rest.is_empty()) => Ok(()),
+            Some("https") => Err("MJPEG over https is not read (no TLS client in the server): give the camera's http:// url, or put a TLS proxy on the camera's network".into()),
+            _ => Err("the video url must start with rtsp:// (H.264 over RTSP) or http:// (MJPEG); leave it out to push JPEG frames".into()),
         }
     }
 }
@@ -178,7 +179,7 @@ mod tests {
         assert_eq!((v.url.as_deref(), v.motion_compensation), (Some("rtsp://cam.local/1"), true));
         assert_eq!(CamerasFile::parse(&f.to_json(), "again").unwrap(), f);
         assert!(CamerasFile::parse(&with("{}"), "c.json").unwrap().cameras[0].video.as_ref().unwrap().url.is_none());
-        for bad in [r#"{"url":"ftp://x/y"}"#, r#"{"url":"rtsp://"}"#, r#"{"url":"rtsp://a b"}"#, r#"{"url":"cam.local"}"#, r#"{"fps":5}"#] {
+        for bad in [r#"{"url":"https://cam/mjpg"}"#, r#"{"url":"ftp://x/y"}"#, r#"{"url":"rtsp://"}"#, r#"{"url":"rtsp://a b"}"#, r#"{"url":"cam.local"}"#, r#"{"fps":5}"#] {
             assert!(CamerasFile::parse(&with(bad), "c.json").is_err(), "{bad}");
         }
     }
