@@ -100,6 +100,20 @@ impl DetectorArgs {
         if self.detector_workers == 0 || self.detector_threads == 0 {
             return Err("--detector-workers and --detector-threads must be at least 1".into());
         }
+        // Checked here so a typo is a bad-input exit before anything is opened; the model's
+        // contents are checked when the detector loads.
+        for (flag, path) in [("--detector-model", Some(model)), ("--reid-model", self.reid_model.as_ref())] {
+            if let Some(p) = path
+                && !p.is_file()
+            {
+                return Err(format!("{flag} {}: no such file", p.display()));
+            }
+        }
+        if self.onnx_runtime.is_none() && std::env::var_os("ORT_DYLIB_PATH").is_none() {
+            return Err("--detector-model needs the ONNX Runtime library: give --onnx-runtime PATH/libonnxruntime.so.* \
+                        (`bash scripts/onnx_venv.sh` installs one and writes its path to scripts/.venv-onnx/ORT_LIB) or set ORT_DYLIB_PATH"
+                .into());
+        }
         let detector = sitetwin_tracking::detector::DetectorConfig {
             model: model.clone(),
             runtime: self.onnx_runtime.clone(),

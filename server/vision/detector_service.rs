@@ -94,10 +94,10 @@ impl DetectorService {
         let workers = settings.workers.max(1);
         let mut sessions = Vec::with_capacity(workers);
         for _ in 0..workers {
-            let detector = OnnxDetector::load(&settings.detector).map_err(|e| format!("detector {}: {e}", settings.detector.model.display()))?;
+            let detector = OnnxDetector::load(&settings.detector).map_err(|e| format!("the detector cannot start: {e}"))?;
             let reid = match &settings.reid {
                 None => None,
-                Some(r) => Some(OnnxReid::load(r).map_err(|e| format!("ReID model {}: {e}", r.model.display()))?),
+                Some(r) => Some(OnnxReid::load(r).map_err(|e| format!("the ReID model cannot start: {e}"))?),
             };
             sessions.push((detector, reid));
         }
