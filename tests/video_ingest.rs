@@ -124,6 +124,14 @@ async fn pushed_frames_become_tracked_positions_on_the_live_websocket() {
     let (s, v) = app.json(frame_request(&cam, Some(f64::NAN), jpeg(&small), "image/jpeg")).await;
     assert_eq!(s, 400, "{v}");
 
+    // A frame not after the previous one is refused with the reason.
+    let now = sitetwin::timestamps::seconds(sitetwin::timestamps::now_micros());
+    let (s, v) = app.json(frame_request(&cam, Some(now - 1.0), jpeg(&frame_with_squares(&[])), "image/jpeg")).await;
+    assert_eq!(s, 202, "{v}");
+    let (s, v) = app.json(frame_request(&cam, Some(now - 1.5), jpeg(&frame_with_squares(&[])), "image/jpeg")).await;
+    assert_eq!(s, 422, "{v}");
+    assert!(v["detail"].as_str().unwrap().contains("time order"), "{v}");
+
     // Thirty steps at 10 Hz, the even ones over HTTP and the odd ones over the websocket (timed
     // on arrival there, so those go at the real pace).
     let steps = 30;
@@ -143,11 +151,11 @@ async fn pushed_frames_become_tracked_positions_on_the_live_websocket() {
     let status = wait_for("every pushed frame detected or dropped", Duration::from_secs(20), async || {
         let (_, v) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/video"))).await;
         let done = v["frames_detected"].as_u64()? + v["frames_dropped"].as_u64()?;
-        (done >= steps as u64).then_some(v)
+        (done > steps as u64).then_some(v)
     })
     .await;
     assert_eq!(status["state"], "running", "{status}");
-    assert_eq!(status["frames_received"], steps, "{status}");
+    assert_eq!(status["frames_received"], steps + 1, "{status}");
     assert!(status["frames_detected"].as_u64().unwrap() >= (steps as u64) * 2 / 3, "the detector kept up with 10 Hz: {status}");
     assert_eq!(status["last_detections"], 1, "{status}");
 

@@ -91,6 +91,7 @@ async fn post_frame(
     let dropped = state.vision.push(&camera, t, image).map_err(|e| match e {
         PushError::NoDetector => ApiError::not_configured(e.to_string()),
         PushError::Pulls | PushError::NotVideo => ApiError::conflict(e.to_string()),
+        PushError::NotAfter { .. } => ApiError::unprocessable(e.to_string()),
     })?;
     Ok((StatusCode::ACCEPTED, axum::Json(FrameAck { t, dropped })))
 }

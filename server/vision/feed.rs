@@ -130,6 +130,7 @@ async fn run(
 ) {
     let set = |f: &dyn Fn(&mut FeedStatus)| f(&mut status.lock().unwrap_or_else(|e| e.into_inner()));
     let mut last_t = f64::NEG_INFINITY;
+    let mut logged_error: Option<String> = None;
     while let Some(frame) = slot.next().await {
         let VideoFrame { t, seq, image } = frame;
         // The pipeline takes a camera's frames in time order; a source that steps back (a camera
@@ -152,8 +153,13 @@ async fn run(
         let detections = match detector.detect(image.clone()).await {
             Ok(d) => d,
             Err(e) => {
-                tracing::warn!(camera = %target.camera_id, error = %e, "detection failed");
-                set(&|s| s.last_error = Some(format!("detector: {e}")));
+                let error = format!("detector: {e}");
+                // Logged when it changes, not at the camera's frame rate.
+                if logged_error.as_ref() != Some(&error) {
+                    tracing::warn!(camera = %target.camera_id, %error, "detection failed");
+                    logged_error = Some(error.clone());
+                }
+                set(&|s| s.last_error = Some(error.clone()));
                 continue;
             }
         };

@@ -31,7 +31,7 @@ use crate::storage::cameras::CameraRow;
 use crate::video::{FrameSlot, SourceOptions, VideoFrame, spawn_source};
 
 /// Why a pushed frame was not taken.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum PushError {
     /// The server runs no detector.
     NoDetector,
@@ -39,6 +39,13 @@ pub enum PushError {
     Pulls,
     /// The camera's entry has no `video` block: it is a detection camera.
     NotVideo,
+    /// The frame is not later than the camera's previous one.
+    NotAfter {
+        /// The frame's time.
+        t: f64,
+        /// The previous frame's.
+        previous: f64,
+    },
 }
 
 impl std::fmt::Display for PushError {
@@ -51,6 +58,10 @@ impl std::fmt::Display for PushError {
             PushError::NotVideo => {
                 f.write_str("this camera's entry has no \"video\" block: add \"video\": {} (no url) to push it JPEG frames, or send detections")
             }
+            PushError::NotAfter { t, previous } => write!(
+                f,
+                "the frame's time {t} is not after the camera's previous frame ({previous}): send each camera's frames in time order"
+            ),
         }
     }
 }
@@ -62,6 +73,9 @@ struct Entry {
     site_id: String,
     settings: VideoSettings,
     feed: Option<Feed>,
+    /// Time of the last pushed frame: the next must be later (a camera's frames are a time-ordered
+    /// stream, and the answer should say so rather than the feed dropping it silently).
+    last_pushed_t: f64,
 }
 
 /// Every camera's feed, and the detector they share.
@@ -103,7 +117,7 @@ impl Vision {
         // The old feed (and its stream) stops when it is dropped here.
         cameras.remove(&row.id);
         let feed = self.start_feed(row, settings);
-        cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed });
+        cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed, last_pushed_t: f64::NEG_INFINITY });
     }
 
     /// Stops a deleted camera's feed.
@@ -130,9 +144,14 @@ impl Vision {
         if cameras.get(&row.id).is_none_or(|e| &e.settings != settings || e.feed.is_none()) {
             // The row was stored by another server process, or is newer than what `sync` saw.
             let feed = self.start_feed(row, settings);
-            cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed });
+            cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed, last_pushed_t: f64::NEG_INFINITY });
         }
-        let Some(feed) = cameras.get(&row.id).and_then(|e| e.feed.as_ref()) else { return Err(PushError::NoDetector) };
+        let Some(entry) = cameras.get_mut(&row.id) else { return Err(PushError::NoDetector) };
+        if t <= entry.last_pushed_t {
+            return Err(PushError::NotAfter { t, previous: entry.last_pushed_t });
+        }
+        let Some(feed) = entry.feed.as_ref() else { return Err(PushError::NoDetector) };
+        entry.last_pushed_t = t;
         let slot = feed.slot();
         let seq = slot.stats().received + 1;
         slot.push(VideoFrame { t, seq, image });
