@@ -77,6 +77,10 @@ pub struct DetectorArgs {
     /// Detector worker threads, each with its own session.
     #[arg(long, env = "SITETWIN_DETECTOR_WORKERS", default_value_t = 1)]
     pub detector_workers: usize,
+    /// Most frames (of several cameras) put through one run when the model takes a dynamic batch;
+    /// 1 (no batching) is fastest on a CPU, where batches were measured slower.
+    #[arg(long, env = "SITETWIN_DETECTOR_BATCH", default_value_t = 1)]
+    pub detector_batch: usize,
     /// Threads inside each session (ONNX Runtime intra-op threads).
     #[arg(long, env = "SITETWIN_DETECTOR_THREADS", default_value_t = 2)]
     pub detector_threads: usize,
@@ -97,8 +101,8 @@ impl DetectorArgs {
         if !(0.0..=1.0).contains(&self.detector_conf) || !(0.0..=1.0).contains(&self.detector_iou) {
             return Err("--detector-conf and --detector-iou must lie in [0, 1]".into());
         }
-        if self.detector_workers == 0 || self.detector_threads == 0 {
-            return Err("--detector-workers and --detector-threads must be at least 1".into());
+        if self.detector_workers == 0 || self.detector_threads == 0 || self.detector_batch == 0 {
+            return Err("--detector-workers, --detector-threads and --detector-batch must be at least 1".into());
         }
         // Checked here so a typo is a bad-input exit before anything is opened; the model's
         // contents are checked when the detector loads.
@@ -129,7 +133,7 @@ impl DetectorArgs {
             intra_threads: self.detector_threads,
             ..Default::default()
         });
-        Ok(Some(crate::vision::DetectorSettings { detector, reid, workers: self.detector_workers }))
+        Ok(Some(crate::vision::DetectorSettings { detector, reid, workers: self.detector_workers, max_batch: self.detector_batch }))
     }
 }
 

@@ -2,9 +2,15 @@
 //!
 //! Inference is seconds of blocking CPU per second of video, so it never runs on the async
 //! executor. Each worker thread owns one session (ONNX Runtime sessions are not shared across
-//! threads here, so a worker's intra-op threads are its own) and takes what is waiting: when
-//! several cameras have a frame ready and the model takes a dynamic batch, they go through in one
-//! run, which is what batching buys on a CPU (one pass over the weights for several frames).
+//! threads here, so a worker's intra-op threads are its own) and takes what is waiting, up to
+//! `max_batch` frames of several cameras in one run when the model's batch axis allows.
+//!
+//! Batching is off by default (`max_batch` 1) because on a CPU it does not pay: measured on this
+//! project's 2-core machine with one intra-op thread, four frames per run gave 0.69–0.71× the
+//! frames/s of single runs for the test model and 0.68–1.00× for a YOLOv8n-sized graph
+//! (`tracking/examples/bench_detector.rs`); the weights fit in cache either way, and a batch only
+//! makes the first camera wait for the last. `--detector-batch` turns it on for accelerators or
+//! fixed-batch exports.
 //!
 //! Nothing queues without bound: a camera has at most one frame in here at a time (its feed awaits
 //! the answer before it takes the next one from its newest-wins slot), so the queue holds at most
@@ -21,8 +27,6 @@ use tokio::sync::{mpsc, oneshot};
 
 /// Jobs waiting for a worker; a camera has at most one, so this only bounds a runaway caller.
 const QUEUE: usize = 256;
-/// Most frames put through one run.
-const MAX_BATCH: usize = 8;
 
 /// What the server was told about its detector (`sitetwin serve --detector-model …`).
 #[derive(Debug, Clone)]
@@ -33,6 +37,8 @@ pub struct DetectorSettings {
     pub reid: Option<ReidConfig>,
     /// Worker threads, each with its own session.
     pub workers: usize,
+    /// Most frames put through one run (1: no batching, the default; see the module docs).
+    pub max_batch: usize,
 }
 
 /// What the detector is, for status pages.
@@ -92,6 +98,7 @@ impl DetectorService {
     /// missing, a model that is not a YOLO layout) is for the operator and stops the start-up.
     pub fn start(settings: DetectorSettings) -> Result<Arc<DetectorService>, String> {
         let workers = settings.workers.max(1);
+        let max_batch = settings.max_batch.max(1);
         let mut sessions = Vec::with_capacity(workers);
         for _ in 0..workers {
             let detector = OnnxDetector::load(&settings.detector).map_err(|e| format!("the detector cannot start: {e}"))?;
@@ -109,7 +116,7 @@ impl DetectorService {
             let (rx, counters) = (rx.clone(), counters.clone());
             std::thread::Builder::new()
                 .name(format!("detector-{k}"))
-                .spawn(move || work(detector, reid, &rx, &counters))
+                .spawn(move || work(detector, reid, max_batch, &rx, &counters))
                 .map_err(|e| format!("cannot start a detector thread: {e}"))?;
         }
         Ok(Arc::new(DetectorService { jobs: tx, info, settings: DetectorSettings { workers, ..settings }, counters }))
@@ -142,10 +149,11 @@ impl DetectorService {
 
 /// One worker: take a job (waiting), then whatever else is already waiting up to a batch, run
 /// them, answer each. Ends when every sender is gone.
-fn work(mut detector: OnnxDetector, mut reid: Option<OnnxReid>, rx: &Mutex<mpsc::Receiver<Job>>, counters: &Mutex<Counters>) {
+fn work(mut detector: OnnxDetector, mut reid: Option<OnnxReid>, max_batch: usize, rx: &Mutex<mpsc::Receiver<Job>>, counters: &Mutex<Counters>) {
     let max_batch = match detector.info().batch {
-        BatchSize::Dynamic => MAX_BATCH,
-        BatchSize::Fixed(n) => n.clamp(1, MAX_BATCH),
+        BatchSize::Dynamic => max_batch.max(1),
+        // A fixed-batch export runs its whole batch anyway: fill it with what is waiting.
+        BatchSize::Fixed(n) => n.max(1),
     };
     loop {
         let batch = {

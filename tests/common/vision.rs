@@ -66,7 +66,7 @@ pub fn detector_settings(models: &Path) -> sitetwin::vision::DetectorSettings {
         intra_threads: 1,
         ..Default::default()
     };
-    sitetwin::vision::DetectorSettings { detector, reid: None, workers: 1 }
+    sitetwin::vision::DetectorSettings { detector, reid: None, workers: 1, max_batch: 1 }
 }
 
 /// Site → camera rotation of the test camera: looking north, tilted down.
