@@ -183,3 +183,32 @@ async fn pushed_frames_become_tracked_positions_on_the_live_websocket() {
     eprintln!("pushed frames: {} positions, worst {worst:.3} m from the path; feed {status}", seen.len());
     app.finish().await;
 }
+
+#[tokio::test]
+async fn a_restarted_server_starts_the_feeds_of_its_stored_video_cameras() {
+    let Some(models) = vision::test_models() else { return };
+    let configure = |c: &mut sitetwin::config::ServerConfig| {
+        c.no_auth = true;
+        c.detector = Some(vision::detector_settings(&models));
+    };
+    let mut app = TestApp::start_with(Backend::Sqlite, configure).await.unwrap();
+    let (_, cam) = site_with_camera(&app, Some(json!({"motion_compensation": true}))).await;
+    let (s, v) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/video"))).await;
+    assert_eq!((s.as_u16(), v["state"].as_str()), (200, Some("waiting for frames")), "{v}");
+
+    // The same data directory, opened again: the camera's feed is back before any request touches it.
+    let mut config = sitetwin::config::ServerConfig::new(app.dir.path().join("data"));
+    configure(&mut config);
+    app.state.db.close().await;
+    app.state = sitetwin::app::build_state(config).await.unwrap();
+    let (s, v) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/video"))).await;
+    assert_eq!((s.as_u16(), v["state"].as_str(), v["motion_compensation"].as_bool()), (200, Some("waiting for frames"), Some(true)), "{v}");
+    let (s, v) = app.json(frame_request(&cam, None, jpeg(&frame_with_squares(&[square_at(0)])), "image/jpeg")).await;
+    assert_eq!(s, 202, "{v}");
+    wait_for("the pushed frame detected after the restart", Duration::from_secs(10), async || {
+        let (_, v) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/video"))).await;
+        (v["frames_detected"] == 1).then_some(())
+    })
+    .await;
+    app.finish().await;
+}
