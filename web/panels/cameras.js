@@ -1,9 +1,13 @@
 // The cameras panel: the site's cameras as frustums on the map (hover for name, resolution and
 // reprojection error; click a camera or its row for its field of view on the map), and the
+// video column (cameras that send images: stream state, rate, drops; refreshed every few seconds), and the
 // calibration helper: pixel ↔ map correspondences, the map point picked in 3D, a calibration run by
 // the server (`PUT` of the camera's entry without extrinsics), the per-point reprojection errors.
 
 import { el } from '../api.js';
+import { videoProblem, videoSummary } from './video_status.js';
+
+const VIDEO_POLL_MS = 5000;
 
 export class CamerasPanel {
   constructor({ api, viewer, status }) {
@@ -11,6 +15,9 @@ export class CamerasPanel {
     this.viewer = viewer;
     this.status = status;
     this.site = null;
+    clearInterval(this.videoTimer);
+    this.videoTimer = null;
+    this.videoCells.clear();
     this.cameras = [];
     this.selected = null;
     this.calibrating = null; // the camera whose correspondences are being edited
@@ -20,6 +27,8 @@ export class CamerasPanel {
     this.$rows = document.getElementById('calib-rows');
     this.$calibStatus = document.getElementById('calib-status');
     this.tooltip = null;
+    this.videoCells = new Map(); // camera id → its video cell, for cameras with a `video` block
+    this.videoTimer = null;
 
     viewer.on('cameraclick', ({ camera }) => this.select(camera.id));
     viewer.on('camerahover', (hit) => this.hover(hit));
@@ -33,10 +42,14 @@ export class CamerasPanel {
     this.close();
     this.site = site;
     await this.reload();
+    this.videoTimer = setInterval(() => this.refreshVideo(), VIDEO_POLL_MS);
   }
 
   close() {
     this.site = null;
+    clearInterval(this.videoTimer);
+    this.videoTimer = null;
+    this.videoCells.clear();
     this.cameras = [];
     this.selected = null;
     this.closeCalibration();
@@ -51,11 +64,27 @@ export class CamerasPanel {
     if (site !== this.site) return;
     this.cameras = cameras;
     this.viewer.setCameras(cameras);
+    this.videoCells.clear();
     this.$list.replaceChildren(...cameras.map((c) => {
       const calibrate = el('button', { type: 'button', onclick: (e) => { e.stopPropagation(); this.openCalibration(c.id); } }, 'calibrate');
+      const video = el('td', { class: 'video-status' }, c.entry.video ? '…' : videoSummary(null));
+      if (c.entry.video) this.videoCells.set(c.id, video);
       return el('tr', { dataset: { cameraId: c.id }, class: c.id === this.selected ? 'selected' : undefined, onclick: () => this.select(c.id) },
-        el('td', {}, c.name), el('td', {}, `${c.entry.width}×${c.entry.height}`), el('td', {}, rmseText(c)), el('td', {}, calibrate));
+        el('td', {}, c.name), el('td', {}, `${c.entry.width}×${c.entry.height}`), el('td', {}, rmseText(c)), video, el('td', {}, calibrate));
     }));
+    this.refreshVideo();
+  }
+
+  /** Reads each video camera's feed; a failed read shows `?` and tries again at the next poll. */
+  refreshVideo() {
+    for (const [id, cell] of this.videoCells) {
+      this.api.json(`/api/v1/cameras/${id}/video`).then((status) => {
+        cell.textContent = videoSummary(status);
+        cell.title = videoProblem(status);
+      }, () => {
+        cell.textContent = '?';
+      });
+    }
   }
 
   /** Shows the camera's field of view; a second click on the same camera hides it (unless `keep`). */
