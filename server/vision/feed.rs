@@ -50,7 +50,7 @@ pub struct FeedStatus {
 }
 
 /// Who the feed's frames belong to.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FeedTarget {
     /// Site id.
     pub site_id: String,

@@ -70,7 +70,8 @@ const NO_DETECTOR: &str = "this server runs no detector, so it cannot use images
      (and --onnx-runtime PATH/libonnxruntime.so, e.g. from scripts/onnx_venv.sh), or send detections instead";
 
 struct Entry {
-    site_id: String,
+    /// Who the feed's frames are for: a renamed or resized camera gets a new feed.
+    target: FeedTarget,
     settings: VideoSettings,
     feed: Option<Feed>,
     /// Time of the last pushed frame: the next must be later (a camera's frames are a time-ordered
@@ -111,13 +112,12 @@ impl Vision {
             cameras.remove(&row.id);
             return;
         };
-        if cameras.get(&row.id).is_some_and(|e| &e.settings == settings) {
+        if cameras.get(&row.id).is_some_and(|e| e.serves(row, settings)) {
             return;
         }
         // The old feed (and its stream) stops when it is dropped here.
         cameras.remove(&row.id);
-        let feed = self.start_feed(row, settings);
-        cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed, last_pushed_t: f64::NEG_INFINITY });
+        cameras.insert(row.id.clone(), self.entry(row, settings));
     }
 
     /// Stops a deleted camera's feed.
@@ -127,7 +127,7 @@ impl Vision {
 
     /// Stops the feeds of a deleted site's cameras.
     pub fn forget_site(&self, site_id: &str) {
-        self.lock().retain(|_, e| e.site_id != site_id);
+        self.lock().retain(|_, e| e.target.site_id != site_id);
     }
 
     /// Puts a pushed, decoded frame in the camera's slot (replacing one the detector has not taken
@@ -141,10 +141,9 @@ impl Vision {
             return Err(PushError::Pulls);
         }
         let mut cameras = self.lock();
-        if cameras.get(&row.id).is_none_or(|e| &e.settings != settings || e.feed.is_none()) {
+        if cameras.get(&row.id).is_none_or(|e| !e.serves(row, settings) || e.feed.is_none()) {
             // The row was stored by another server process, or is newer than what `sync` saw.
-            let feed = self.start_feed(row, settings);
-            cameras.insert(row.id.clone(), Entry { site_id: row.site_id.clone(), settings: settings.clone(), feed, last_pushed_t: f64::NEG_INFINITY });
+            cameras.insert(row.id.clone(), self.entry(row, settings));
         }
         let Some(entry) = cameras.get_mut(&row.id) else { return Err(PushError::NoDetector) };
         if t <= entry.last_pushed_t {
@@ -165,6 +164,10 @@ impl Vision {
             Some(Entry { feed: Some(f), .. }) => Some(f.status()),
             _ => Some(needs_detector(settings)),
         }
+    }
+
+    fn entry(&self, row: &CameraRow, settings: &VideoSettings) -> Entry {
+        Entry { target: target(row), settings: settings.clone(), feed: self.start_feed(row, settings), last_pushed_t: f64::NEG_INFINITY }
     }
 
     fn start_feed(&self, row: &CameraRow, settings: &VideoSettings) -> Option<Feed> {
@@ -188,6 +191,13 @@ impl Vision {
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Entry>> {
         self.cameras.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Entry {
+    /// Whether this entry's feed is the one `row` with `settings` needs.
+    fn serves(&self, row: &CameraRow, settings: &VideoSettings) -> bool {
+        self.settings == *settings && self.target == target(row)
     }
 }
 
