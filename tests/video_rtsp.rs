@@ -9,11 +9,10 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
+use common::rtsp::{RtspServer, free_port, rtsp_server_available};
 use common::vision::{self, camera_entry, ground_at};
 use common::ws::{connect, next_json, serve};
 use common::{Backend, TestApp, json_request, request, wait_for};
@@ -28,31 +27,7 @@ fn square_at(k: u32) -> [u32; 2] {
     [150 + 4 * k, 90 + 2 * k]
 }
 
-struct RtspServer(Child);
-
-impl Drop for RtspServer {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn gstreamer_rtsp_available() -> bool {
-    let ok = Command::new("/usr/bin/python3")
-        .args([
-            "-c",
-            "import gi; gi.require_version('Gst', '1.0'); gi.require_version('GstRtspServer', '1.0'); from gi.repository import GstRtspServer",
-        ])
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!("NOTICE: GStreamer's RTSP server is not installed (run bash scripts/video_env.sh); skipping the RTSP end-to-end test");
-    }
-    ok
-}
-
-fn start_rtsp_server(dir: &Path) -> (RtspServer, String) {
+fn start_rtsp_server(dir: &Path) -> RtspServer {
     let spec = json!({
         "width": vision::WIDTH, "height": vision::HEIGHT, "fps": FPS, "frames": 100,
         "background": [30, 30, 30],
@@ -60,26 +35,13 @@ fn start_rtsp_server(dir: &Path) -> (RtspServer, String) {
     });
     let spec_path = dir.join("clip.json");
     std::fs::write(&spec_path, spec.to_string()).unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/rtsp_test_server.py");
-    let mut child = Command::new("/usr/bin/python3")
-        .arg(script)
-        .args(["--port", &port.to_string(), "--clip"])
-        .arg(&spec_path)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("start the RTSP test server");
-    let stdout = child.stdout.take().unwrap();
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line).unwrap();
-    assert!(line.contains("READY"), "the RTSP test server said {line:?}");
-    (RtspServer(child), format!("rtsp://127.0.0.1:{port}/clip"))
+    RtspServer::start(free_port(), &spec_path)
 }
 
 #[tokio::test]
 async fn a_pulled_rtsp_stream_becomes_one_tracked_object_on_the_ground() {
     let Some(models) = vision::test_models() else { return };
-    if !gstreamer_rtsp_available() {
+    if !rtsp_server_available() {
         return;
     }
     let app = TestApp::start_with(Backend::Sqlite, |c| {
@@ -88,7 +50,8 @@ async fn a_pulled_rtsp_stream_becomes_one_tracked_object_on_the_ground() {
     })
     .await
     .unwrap();
-    let (_server, url) = start_rtsp_server(app.dir.path());
+    let server = start_rtsp_server(app.dir.path());
+    let url = server.url.clone();
     let o = sitetwin::synth::frames::ORIGIN;
     let (s, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "rtsp", "origin": {"lat": o.lat, "lon": o.lon, "h": o.h}}))).await;
     assert_eq!(s, 201, "{site}");

@@ -5,11 +5,12 @@
 //! The RTSP tests need gst-rtsp-server with python3-gi (`scripts/video_env.sh` installs them); they
 //! print a `NOTICE:` line and pass without checking when it is absent.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+mod common;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use common::rtsp::{RtspServer, free_port, rtsp_server_available};
 use sitetwin::video::{FrameSlot, SourceOptions, SourceState, VideoError, VideoFrame, decode_jpeg, spawn_source};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
@@ -46,51 +47,6 @@ fn near(got: [u8; 3], want: [u8; 3], tolerance: i32) -> bool {
 
 // ---------------------------------------------------------------------------------------------
 // RTSP
-
-/// The test server, killed (by its own pid) on drop.
-struct RtspServer {
-    child: Child,
-}
-
-impl RtspServer {
-    fn start(port: u16, clip: &std::path::Path) -> RtspServer {
-        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/rtsp_test_server.py");
-        let mut child = Command::new("/usr/bin/python3")
-            .args([script, "--port", &port.to_string(), "--clip"])
-            .arg(clip)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start the RTSP test server");
-        let stdout = child.stdout.take().unwrap();
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line).unwrap();
-        assert_eq!(line.trim(), "READY", "the RTSP test server did not start");
-        RtspServer { child }
-    }
-}
-
-impl Drop for RtspServer {
-    fn drop(&mut self) {
-        self.child.kill().ok();
-        self.child.wait().ok();
-    }
-}
-
-/// Whether Debian's python3 has gst-rtsp-server and x264enc; prints a NOTICE when not.
-fn rtsp_server_available() -> bool {
-    let probe = "import gi; gi.require_version('Gst','1.0'); gi.require_version('GstRtspServer','1.0'); \
-                 from gi.repository import Gst, GstRtspServer; Gst.init(None); \
-                 assert Gst.ElementFactory.find('x264enc') and Gst.ElementFactory.find('rtph264pay')";
-    let ok = Command::new("/usr/bin/python3").args(["-c", probe]).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
-    if !ok {
-        println!("NOTICE: gst-rtsp-server / python3-gi / x264enc not installed (run scripts/video_env.sh); RTSP test skipped");
-    }
-    ok
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
 
 const FPS: f64 = 15.0;
 const WHITE_START: (f64, f64) = (20.0, 30.0);

@@ -2,6 +2,7 @@
 //! sent straight into the router (no network), and the location of the shared real data.
 #![allow(dead_code)]
 
+pub mod rtsp;
 pub mod vision;
 pub mod ws;
 
