@@ -2,7 +2,7 @@
 # Installs what the video tests' RTSP test server (scripts/rtsp_test_server.py) needs: GStreamer's RTSP
 # server with its GObject introspection data, Debian's python3-gi, and the plugins for appsrc,
 # videoconvert, x264enc (ugly) and rtph264pay (good). Idempotent: exits at once when all are present.
-# `.ci/run` calls it before `cargo test --test video_sources`.
+# `.ci/run` calls it before the tests (tests/video_sources.rs and tests/video_rtsp.rs use the server).
 set -euo pipefail
 
 packages=(
@@ -30,4 +30,6 @@ sudo_cmd=()
 if [ "$(id -u)" -ne 0 ]; then
     sudo_cmd=(sudo)
 fi
-DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y --no-install-recommends "${missing[@]}" >&2
+install() { DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}" >&2; }
+# A fresh machine's package lists may be missing or stale: refresh them once if the first try fails.
+install || { "${sudo_cmd[@]}" apt-get update -q >&2 && install; }
