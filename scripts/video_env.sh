@@ -30,6 +30,6 @@ sudo_cmd=()
 if [ "$(id -u)" -ne 0 ]; then
     sudo_cmd=(sudo)
 fi
-install() { DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}" >&2; }
+apt_install() { DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}" >&2; }
 # A fresh machine's package lists may be missing or stale: refresh them once if the first try fails.
-install || { "${sudo_cmd[@]}" apt-get update -q >&2 && install; }
+apt_install || { "${sudo_cmd[@]}" apt-get update -q >&2 && apt_install; }
