@@ -124,6 +124,14 @@ async fn pushed_frames_become_tracked_positions_on_the_live_websocket() {
     let (s, v) = app.json(frame_request(&cam, Some(f64::NAN), jpeg(&small), "image/jpeg")).await;
     assert_eq!(s, 400, "{v}");
 
+    // A video camera's detections are the server's own: sent ones are refused.
+    let line = format!(r#"{{"camera":"gate","frame":1,"t":{EPOCH},"detections":[]}}"#);
+    let (s, v) = app.json(Request::post(format!("/api/v1/cameras/{cam}/detections")).body(Body::from(line.clone())).unwrap()).await;
+    assert_eq!(s, 409, "{v}");
+    ingest.send(Message::text(line)).await.unwrap();
+    let refused = next_json(&mut ingest).await;
+    assert!(refused["type"] == "error" && refused["detail"].as_str().unwrap().contains("video block"), "{refused}");
+
     // A frame not after the previous one is refused with the reason.
     let now = sitetwin::timestamps::seconds(sitetwin::timestamps::now_micros());
     let (s, v) = app.json(frame_request(&cam, Some(now - 1.0), jpeg(&frame_with_squares(&[])), "image/jpeg")).await;

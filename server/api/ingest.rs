@@ -28,6 +28,11 @@ use crate::ingest::{RunnerStatus, Submitted};
 const MAX_BATCH_BYTES: usize = 32 << 20;
 /// Batches up to this size are parsed on the request's task; larger ones on the blocking pool.
 const PARSE_INLINE_BYTES: usize = 64 << 10;
+/// Why a camera with a `video` block is not sent detections: the server makes them from its images,
+/// and two sources for one camera's frames would interleave two clocks and two trackers' worth of boxes.
+const MADE_FROM_VIDEO: &str = "this camera's detections are made by the server from its video (its entry has a \"video\" block): \
+     send it images, or remove the video block to send detections";
+
 /// Largest websocket message.
 const MAX_MESSAGE_BYTES: usize = 4 << 20;
 
@@ -80,6 +85,9 @@ async fn post_detections(
         }
     })?;
     let camera = require_camera(&state, &cid).await?;
+    if camera.record.video.is_some() {
+        return Err(ApiError::conflict(MADE_FROM_VIDEO));
+    }
     // A large batch is megabytes of JSON: parsed off the executor.
     let frames = if body.len() > PARSE_INLINE_BYTES {
         let name = camera.name.clone();
@@ -136,6 +144,13 @@ async fn ingest_session(mut socket: WebSocket, state: AppState, camera: crate::s
             }
             _ => continue,
         };
+        if camera.record.video.is_some() {
+            let reply = serde_json::json!({"type": "error", "detail": MADE_FROM_VIDEO}).to_string();
+            if socket.send(Message::text(reply)).await.is_err() {
+                break;
+            }
+            continue;
+        }
         let mut good = Vec::new();
         let mut replies = Vec::new();
         for (k, raw) in text.as_str().lines().enumerate() {

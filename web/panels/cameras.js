@@ -15,9 +15,6 @@ export class CamerasPanel {
     this.viewer = viewer;
     this.status = status;
     this.site = null;
-    clearInterval(this.videoTimer);
-    this.videoTimer = null;
-    this.videoCells.clear();
     this.cameras = [];
     this.selected = null;
     this.calibrating = null; // the camera whose correspondences are being edited
