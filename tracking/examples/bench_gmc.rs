@@ -11,23 +11,10 @@ use std::time::Instant;
 use sitetwin_tracking::gmc::SparseFlow;
 use sitetwin_tracking::image::GrayImage;
 
-fn hash(i: i64, j: i64, seed: u64) -> f64 {
-    let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
-    z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 32)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z >> 11) as f64) / (1u64 << 53) as f64
-}
-
-fn noise(x: f64, y: f64, cell: f64, seed: u64) -> f64 {
-    let (gx, gy) = (x / cell, y / cell);
-    let (i, j) = (gx.floor(), gy.floor());
-    let s = |t: f64| t * t * (3.0 - 2.0 * t);
-    let (a, b) = (s(gx - i), s(gy - j));
-    let (i, j) = (i as i64, j as i64);
-    let top = hash(i, j, seed) * (1.0 - a) + hash(i + 1, j, seed) * a;
-    let bottom = hash(i, j + 1, seed) * (1.0 - a) + hash(i + 1, j + 1, seed) * a;
-    top * (1.0 - b) + bottom * b
-}
+// The camera-motion tests' value noise, so the benchmark's scene is theirs at another scale.
+#[path = "../tests/gmc_common/mod.rs"]
+mod gmc_common;
+use gmc_common::noise;
 
 /// The textured scene seen with the camera shifted by `(dx, dy)`.
 fn frame(dx: f64, dy: f64) -> GrayImage {
