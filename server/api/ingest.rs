@@ -180,9 +180,12 @@ async fn ingest_session(mut socket: WebSocket, state: AppState, camera: crate::s
 /// A JPEG frame that came as a binary message: decoded, timed now, put in the camera's slot.
 async fn pushed_frame(state: &AppState, camera: &crate::storage::cameras::CameraRow, jpeg: Bytes) -> String {
     let t = crate::timestamps::seconds(crate::timestamps::now_micros());
-    let pushed = match super::video::decode_frame(jpeg, camera).await {
-        Ok(image) => state.vision.push(camera, t, image).map_err(|e| e.to_string()),
-        Err(e) => Err(e),
+    let pushed = match state.vision.check_push(camera) {
+        Err(e) => Err(e.to_string()),
+        Ok(_) => match super::video::decode_frame(jpeg, camera).await {
+            Ok(image) => state.vision.push(camera, t, image).map_err(|e| e.to_string()),
+            Err(e) => Err(e),
+        },
     };
     match pushed {
         Ok(dropped) => serde_json::json!({"type": "frame", "t": t, "dropped": dropped}).to_string(),

@@ -86,14 +86,19 @@ async fn post_frame(
         None => now_micros(),
     };
     let camera = require_camera(&state, &cid).await?;
+    state.vision.check_push(&camera).map_err(refused)?;
     let image = decode_frame(body, &camera).await.map_err(ApiError::unprocessable)?;
     let t = seconds(t_us);
-    let dropped = state.vision.push(&camera, t, image).map_err(|e| match e {
+    let dropped = state.vision.push(&camera, t, image).map_err(refused)?;
+    Ok((StatusCode::ACCEPTED, axum::Json(FrameAck { t, dropped })))
+}
+
+fn refused(e: PushError) -> ApiError {
+    match e {
         PushError::NoDetector => ApiError::not_configured(e.to_string()),
         PushError::Pulls | PushError::NotVideo => ApiError::conflict(e.to_string()),
         PushError::NotAfter { .. } => ApiError::unprocessable(e.to_string()),
-    })?;
-    Ok((StatusCode::ACCEPTED, axum::Json(FrameAck { t, dropped })))
+    }
 }
 
 /// Decodes a pushed JPEG off the executor and checks it has the camera's size (the calibration is

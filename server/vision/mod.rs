@@ -58,10 +58,9 @@ impl std::fmt::Display for PushError {
             PushError::NotVideo => {
                 f.write_str("this camera's entry has no \"video\" block: add \"video\": {} (no url) to push it JPEG frames, or send detections")
             }
-            PushError::NotAfter { t, previous } => write!(
-                f,
-                "the frame's time {t} is not after the camera's previous frame ({previous}): send each camera's frames in time order"
-            ),
+            PushError::NotAfter { t, previous } => {
+                write!(f, "the frame's time {t} is not after the camera's previous frame ({previous}): send each camera's frames in time order")
+            }
         }
     }
 }
@@ -130,9 +129,9 @@ impl Vision {
         self.lock().retain(|_, e| e.target.site_id != site_id);
     }
 
-    /// Puts a pushed, decoded frame in the camera's slot (replacing one the detector has not taken
-    /// yet); returns the frames dropped so far at that slot.
-    pub fn push(&self, row: &CameraRow, t: f64, image: sitetwin_tracking::image::RgbImage) -> Result<u64, PushError> {
+    /// Whether `row` may be pushed frames at all; asked before a frame is decoded, so a refused
+    /// camera costs no JPEG decoding.
+    pub fn check_push<'a>(&self, row: &'a CameraRow) -> Result<&'a VideoSettings, PushError> {
         if self.detector.is_none() {
             return Err(PushError::NoDetector);
         }
@@ -140,6 +139,13 @@ impl Vision {
         if settings.url.is_some() {
             return Err(PushError::Pulls);
         }
+        Ok(settings)
+    }
+
+    /// Puts a pushed, decoded frame in the camera's slot (replacing one the detector has not taken
+    /// yet); returns the frames dropped so far at that slot.
+    pub fn push(&self, row: &CameraRow, t: f64, image: sitetwin_tracking::image::RgbImage) -> Result<u64, PushError> {
+        let settings = self.check_push(row)?;
         let mut cameras = self.lock();
         if cameras.get(&row.id).is_none_or(|e| !e.serves(row, settings) || e.feed.is_none()) {
             // The row was stored by another server process, or is newer than what `sync` saw.
@@ -173,20 +179,18 @@ impl Vision {
     fn start_feed(&self, row: &CameraRow, settings: &VideoSettings) -> Option<Feed> {
         let detector = self.detector.as_ref()?;
         let slot = FrameSlot::new();
-        let source = match &settings.url {
-            None => None,
-            Some(url) => match spawn_source(url, slot.clone(), self.options.clone()) {
-                Ok(s) => Some(s),
-                Err(e) => {
-                    // The entry was validated; a URL the sources still refuse is reported, not fatal.
-                    tracing::warn!(camera = %row.id, error = %e, "cannot pull the camera's stream");
-                    let feed = Feed::start(target(row), slot, None, settings.motion_compensation, detector.clone(), self.ingest.clone());
-                    feed.note_error(format!("cannot pull the stream: {e}"));
-                    return Some(feed);
-                }
-            },
+        let (source, failed) = match settings.url.as_ref().map(|url| spawn_source(url, slot.clone(), self.options.clone())) {
+            None => (None, None),
+            Some(Ok(s)) => (Some(s), None),
+            Some(Err(e)) => (None, Some(e)),
         };
-        Some(Feed::start(target(row), slot, source, settings.motion_compensation, detector.clone(), self.ingest.clone()))
+        let feed = Feed::start(target(row), slot, source, settings.motion_compensation, detector.clone(), self.ingest.clone());
+        if let Some(e) = failed {
+            // The entry was validated; a URL the sources still refuse is reported, not fatal.
+            tracing::warn!(camera = %row.id, error = %e, "cannot pull the camera's stream");
+            feed.note_error(format!("cannot pull the stream: {e}"));
+        }
+        Some(feed)
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Entry>> {
