@@ -106,3 +106,65 @@ fn a_ray_that_leaves_the_map_places_nobody_without_a_fallback() {
     let obs = FootObservation { pixel: b.bottom_centre(), pixel_cov: Matrix2::identity(), source: FootSource::BoxBottom, bbox: b, keypoints: None, class: "person" };
     assert!(backproject(&cam, Ground::Map(&map), &obs, &BackprojectConfig::default()).is_none());
 }
+
+/// Photogrammetric ground: points about 0.33 m apart, jittered, with 3 cm of height noise, over
+/// x ∈ [−20, 20], y ∈ [0, 80] (a fixed-seed generator, so the test is the same every run).
+fn sparse_noisy_ground() -> SurfaceMap {
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut normal = move || {
+        let (a, b) = (uniform().max(1e-12), uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    let s = 0.33;
+    let mut pts = Vec::new();
+    for i in 0..=(40.0 / s) as usize {
+        for j in 0..=(80.0 / s) as usize {
+            let (jx, jy, z) = (normal() * 0.08, normal() * 0.08, normal() * 0.03);
+            pts.push(Point3::new(-20.0 + i as f64 * s + jx, j as f64 * s + jy, z));
+        }
+    }
+    SurfaceMap::build(&pts, SurfaceConfig::default()).unwrap()
+}
+
+#[test]
+fn the_terrain_model_is_the_middle_of_noisy_ground_not_its_lowest_points() {
+    let map = sparse_noisy_ground();
+    let heights: Vec<f64> = (0..400).map(|k| map.ground_height(-15.0 + (k % 20) as f64 * 1.5, 5.0 + (k / 20) as f64 * 3.5).unwrap()).collect();
+    let mean = heights.iter().sum::<f64>() / heights.len() as f64;
+    // The lowest of the three or four points in a 0.5 m cell sits about 0.03 · 0.9 m under the ground.
+    assert!(mean.abs() < 0.008, "mean DTM height {mean:.4} m over flat ground at z = 0");
+}
+
+#[test]
+fn grazing_foot_rays_on_sparse_ground_land_at_the_feet_not_behind_them() {
+    let map = sparse_noisy_ground();
+    let k = Intrinsics { fx: 1400.0, fy: 1400.0, cx: 959.5, cy: 539.5, distortion: Distortion::none() };
+    let cam = Camera::new(1920, 1080, k, Extrinsics::look_at(&Point3::new(0.0, -2.0, 9.0), &Point3::new(0.0, 45.0, 0.0)).unwrap()).unwrap();
+    let (mut errors, mut march_off) = (Vec::new(), 0);
+    for i in 0..15 {
+        for j in 0..12 {
+            let foot = Point3::new(-12.0 + i as f64 * 1.7, 30.0 + j as f64 * 3.3, 0.0);
+            let b = person_box(&cam, foot, 1.75, 0.0);
+            let (o, d) = cam.pixel_to_ray(&b.bottom_centre().into()).unwrap();
+            // The paper's rule alone: a miss, or a hit more than half a metre from the feet.
+            if map.march(&o, &d).hit().is_none_or(|h| (h.point - foot).xy().norm() > 0.5) {
+                march_off += 1;
+            }
+            let g = observe(&cam, &map, b, FootSource::BoxBottom);
+            assert!(g.degraded.is_none(), "{foot:?}: {:?}", g.degraded);
+            errors.push((g.position - foot).xy().norm());
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let (median, worst) = (errors[errors.len() / 2], errors[errors.len() - 1]);
+    // 3 cm of ground noise at a 7–15° ray is 0.1–0.25 m along the ray for one point; the terrain
+    // model averages a cell's points.
+    assert!(march_off > 10, "the scene should make the march slip: only {march_off} of 180 rays did");
+    assert!(median < 0.08 && worst < 0.35, "median {median:.3} m, worst {worst:.3} m ({march_off} of 180 rays slipped)");
+}

@@ -29,6 +29,7 @@ pub mod anchors;
 pub mod jacobian;
 pub mod machine;
 pub mod person;
+pub mod terrain;
 
 use nalgebra::{Matrix2, Matrix3, Point3, Vector3};
 

@@ -3,7 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::{anchors, box_cut_at_bottom, box_cut_at_top, jacobian, BackprojectConfig, Degradation, FootObservation, GroundPoint};
+use super::{anchors, terrain, box_cut_at_bottom, box_cut_at_top, jacobian, BackprojectConfig, Degradation, FootObservation, GroundPoint};
 use crate::camera::Camera;
 use crate::detection::{LEFT_ANKLE, RIGHT_ANKLE};
 use crate::io::objects::method;
@@ -13,6 +13,8 @@ use crate::surface::{RayHit, RayOutcome, SurfaceMap};
 const HIPS: [usize; 2] = [11, 12];
 /// A hit this close to the DTM is on the terrain, metres.
 const ON_TERRAIN: f64 = 0.25;
+/// Farthest a hit on the ground is moved along its ray onto the terrain model, metres.
+const MAX_REFINE_SLACK: f64 = 2.0;
 /// Thickness of the map's surfaces, metres: the spread of the across-plane position.
 const SURFACE_STD: f64 = 0.015;
 
@@ -23,7 +25,7 @@ pub fn backproject(camera: &Camera, map: &SurfaceMap, obs: &FootObservation<'_>,
     if !feet_hidden(camera, obs, cfg) {
         let mut from = 0.0;
         for attempt in 0..=cfg.max_skips {
-            let RayOutcome::Hit(hit) = map.march_from(&o, &d, from) else { break };
+            let Some(hit) = first_surface(map, &o, &d, from) else { break };
             if standable(camera, map, obs, &hit, cfg) {
                 let covariance = jacobian::on_plane(camera, obs.pixel, &obs.pixel_cov, &hit.point, &hit.normal, SURFACE_STD)? + jacobian::floor(cfg.floor_std);
                 let degraded = (attempt > 0).then_some(Degradation::LookedPastOccluder);
@@ -36,6 +38,28 @@ pub fn backproject(camera: &Camera, map: &SurfaceMap, obs: &FootObservation<'_>,
     let anchors = anchors::anchors(&obs.bbox, obs.keypoints, cfg);
     let (position, covariance) = anchors::fit(camera, map, &anchors, cfg)?;
     Some(GroundPoint { position, covariance: covariance + jacobian::floor(cfg.floor_std), method: method::RAYMARCH, degraded: Some(Degradation::UpperBody), ray: None, ray_std })
+}
+
+/// The first surface along the ray from range `from`: where the ray went under the terrain model
+/// before the march's hit (it slipped between sparse ground points), else the march's hit, moved
+/// onto the terrain model when it is on the ground (see [`terrain`]).
+fn first_surface(map: &SurfaceMap, o: &Point3<f64>, d: &Vector3<f64>, from: f64) -> Option<RayHit> {
+    let outcome = map.march_from(o, d, from);
+    let until = match outcome {
+        RayOutcome::Hit(h) => h.range,
+        RayOutcome::LeftMap { range } => range,
+        RayOutcome::OutOfRange => map.config().max_range,
+        RayOutcome::StartsOutside | RayOutcome::InvalidRay => return None,
+    };
+    let tau = map.config().hit_threshold;
+    if let Some(slipped) = terrain::first_crossing(map, o, d, from, until, 0.5 * tau) {
+        return Some(slipped);
+    }
+    let hit = *outcome.hit()?;
+    let on_terrain = map.ground_height(hit.point.x, hit.point.y).is_some_and(|g| (hit.point.z - g).abs() <= ON_TERRAIN);
+    // The hit is at most τ above the surface: along a ray descending at angle θ that is τ / sin θ.
+    let slack = (2.0 * tau / d.z.abs().max(0.05)).min(MAX_REFINE_SLACK);
+    Some(if on_terrain { terrain::refine_near(map, o, d, &hit, slack).unwrap_or(hit) } else { hit })
 }
 
 /// The box bottom is not the foot: it touches the image's bottom edge, or the pose head calls both

@@ -1,8 +1,9 @@
 //! The terrain model (DTM): the ground under equipment and buildings, not their roofs.
 //!
 //! The rule, on a grid of `ground_cell` cells over the map's x–y bounds:
-//! 1. **Level** per cell: the k-th lowest z of its n points, k = min(⌊n/10⌋, [`LOW_OUTLIERS`]):
-//!    the lowest, bar a few taken as noise below the surface (a quantile would put a cell with a
+//! 1. **Level** per cell: from the k-th lowest z of its n points, k = min(⌊n/10⌋, [`LOW_OUTLIERS`])
+//!    (the lowest, bar a few taken as noise below the surface), the mean of the points up to
+//!    [`GROUND_BAND`] above it (a quantile would put a cell with a
 //!    3 m wall in it at a tenth of the wall's height). Under a truck the UAV sees only the roof, so that cell's level is
 //!    the roof; a cell with a wall in it gets the wall's foot.
 //! 2. **Objects**: a cell is an object when some other cell q is lower than it by more than
@@ -23,6 +24,11 @@ use rayon::prelude::*;
 
 /// At most this many lowest points of a cell are skipped as outliers.
 pub const LOW_OUTLIERS: usize = 3;
+/// The level is the mean of the points within this band above the lowest one, metres: the lowest
+/// point alone sits about one noise σ under the surface (UAV σ 3 cm, a few points per cell), and a
+/// foot ray meeting the ground at 10° lands σ / tan 10° ≈ 0.17 m too far for it. The band holds
+/// the ground's noise and keeps a wall's points out of its foot's cell.
+pub const GROUND_BAND: f32 = 0.15;
 /// Maximal ground slope (dz per metre) between two cells.
 pub const SLOPE: f64 = 1.0;
 /// Height above that slope envelope beyond which a cell is an object, metres.
@@ -58,7 +64,10 @@ impl Dtm {
         while start < keyed.len() {
             let c = keyed[start].0;
             let end = start + keyed[start..].partition_point(|&(k, _)| k == c);
-            level[c as usize] = keyed[start + ((end - start) / 10).min(LOW_OUTLIERS)].1;
+            let low = start + ((end - start) / 10).min(LOW_OUTLIERS);
+            let floor = keyed[low].1;
+            let (sum, n) = keyed[low..end].iter().take_while(|&&(_, z)| z <= floor + GROUND_BAND).fold((0.0f64, 0u32), |(s, n), &(_, z)| (s + z as f64, n + 1));
+            level[c as usize] = (sum / n as f64) as f32;
             start = end;
         }
         drop(keyed);
