@@ -93,11 +93,7 @@ pub fn refine_near(map: &SurfaceMap, o: &Point3<f64>, d: &Vector3<f64>, hit: &Ra
 fn crossing(map: &SurfaceMap, o: &Point3<f64>, d: &Vector3<f64>, mut lo: f64, mut hi: f64) -> Option<RayHit> {
     while hi - lo > RESOLUTION {
         let mid = 0.5 * (lo + hi);
-        if clearance(map, o, d, mid)? < 0.0 {
-            hi = mid
-        } else {
-            lo = mid
-        }
+        if clearance(map, o, d, mid)? < 0.0 { hi = mid } else { lo = mid }
     }
     let s = 0.5 * (lo + hi);
     let p = o + d * s;

@@ -20,6 +20,7 @@
 //! the settings and result types.
 
 mod epnp;
+pub mod from_people;
 mod options;
 mod planar;
 mod pose;

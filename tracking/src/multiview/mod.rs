@@ -6,6 +6,8 @@
 //! and live (a server pushes frames as they arrive). Output is a [`Step`] per distinct input
 //! timestamp, or per tick of a fixed clock ([`Cadence`]): every object considered present then.
 
+pub mod sightings;
+
 use std::sync::Arc;
 
 use crate::backproject::{backproject, BackprojectConfig, FootObservation, Ground};
@@ -94,6 +96,25 @@ pub struct PipelineStats {
     pub duplicates: u64,
 }
 
+/// One camera track's foot pixel at one frame, as the pipeline back-projected it; kept when
+/// [`SitePipeline::record_feet`] is on, for refining the cameras' extrinsics from the people
+/// several cameras saw ([`crate::calibration::from_people`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootRecord {
+    /// Camera index.
+    pub camera: usize,
+    /// The camera tracker's track id.
+    pub track: u64,
+    /// Frame time, seconds.
+    pub t: f64,
+    /// Foot pixel (distorted image coordinates).
+    pub pixel: [f64; 2],
+    /// Its standard deviation, pixels (the larger axis of the foot's pixel covariance).
+    pub std_px: f64,
+    /// The foot came from the ankles or an uncut box bottom, and its ray met standable ground.
+    pub clean: bool,
+}
+
 struct CameraStage {
     setup: CameraSetup,
     tracker: Tracker,
@@ -131,6 +152,7 @@ pub struct SitePipeline {
     stats: PipelineStats,
     tracker: TrackerConfig,
     fps: f64,
+    feet: Option<Vec<FootRecord>>,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -227,6 +249,7 @@ impl SitePipeline {
             stats: PipelineStats::default(),
             tracker: config.tracker,
             fps: config.fps,
+            feet: None,
         })
     }
 
@@ -285,6 +308,16 @@ impl SitePipeline {
     /// Camera names, by index.
     pub fn camera_names(&self) -> Vec<&str> {
         self.cameras.iter().map(|c| c.setup.name.as_str()).collect()
+    }
+
+    /// Starts (or stops) keeping every back-projected foot pixel, for [`SitePipeline::take_feet`].
+    pub fn record_feet(&mut self, on: bool) {
+        self.feet = on.then(Vec::new);
+    }
+
+    /// The foot pixels kept since the last call.
+    pub fn take_feet(&mut self) -> Vec<FootRecord> {
+        self.feet.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
     /// Counters so far.
@@ -452,7 +485,13 @@ impl SitePipeline {
                 (Method::Raymarch, None, Some(h)) => Ground::Homography(h),
                 _ => continue,
             };
-            match backproject(&stage.setup.camera, ground, &obs, &self.backproject) {
+            let placed = backproject(&stage.setup.camera, ground, &obs, &self.backproject);
+            if let Some(feet) = &mut self.feet {
+                let std_px = pixel_cov.symmetric_eigenvalues().max().max(0.0).sqrt();
+                let clean = placed.as_ref().is_some_and(|p| p.degraded.is_none());
+                feet.push(FootRecord { camera: frame.camera, track: track.id(), t: frame.t, pixel, std_px, clean });
+            }
+            match placed {
                 Some(point) => out.push(Observation { camera: frame.camera, track: track.id(), class: class.to_string(), point, embedding: track.feature().map(<[f32]>::to_vec) }),
                 None => self.stats.unplaced += 1,
             }
