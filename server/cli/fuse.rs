@@ -58,6 +58,10 @@ pub struct Args {
     /// Ray-march hit threshold τ, metres.
     #[arg(long, default_value_t = 0.1)]
     pub hit_threshold: f64,
+    /// Keep the cameras' extrinsics as given. By default a first pass refines them from the people
+    /// two or more cameras saw at once (see `refine_cameras`), and the output comes from a second.
+    #[arg(long)]
+    pub no_refine_extrinsics: bool,
 }
 
 fn bad(e: impl std::fmt::Display) -> CliError {
@@ -121,6 +125,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     config.latency = args.latency;
     if let Some(s) = args.step {
         config.cadence = Cadence::Fixed(s);
+    }
+    if method == Method::Raymarch && !args.no_refine_extrinsics && setups.len() >= 2 {
+        super::refine_cameras::refine(&mut setups, &cameras.cameras, &map, &config, &lines, &index)?;
     }
     let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
     let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
