@@ -1,54 +1,78 @@
-//! The fast path's coarse stage: a two-level 3D DDA (Amanatides & Woo) through the bricks and
-//! their fine voxels, and in each set voxel the exact paper rule — the first range at which the ray
-//! comes within τ of a stored point, solved in closed form per candidate point (ray ∩ τ-ball).
+//! The fast path's coarse stage: one 3D DDA (Amanatides & Woo) over the fine voxels, skipping
+//! empty bricks by their clearance, and in each set voxel the exact paper rule — the first range
+//! at which the ray comes within τ of a stored point, solved in closed form per candidate point
+//! (ray ∩ τ-ball).
 //!
 //! Because the voxel bits are dilated conservatively (see [`super::grid`]), the first range found
 //! this way is the exact first range of the continuous rule, not a sample of it; the reference's
 //! sphere tracing finds the same range up to its minimum step.
+//!
+//! The walk is a single fine-voxel walk per ray: it looks a brick up only when it crosses a brick
+//! face, and an empty brick's clearance moves it to where the ray leaves the empty cube around
+//! that brick, with the exit axis' cell set exactly (so every jump makes progress whatever the
+//! rounding). The direction's reciprocals are computed once, so the walk does no division.
 
 use nalgebra::Vector3;
 
-use super::grid::{Grid, BRICK};
+use super::grid::{Brick, Grid, BRICK};
 
-/// A DDA walk over cells of side `size` restricted to cells `lo..=hi` per axis.
+/// The fine-voxel walk of one ray.
 struct Walk {
     cell: [i64; 3],
     step: [i64; 3],
+    /// Range at which the ray crosses the next voxel face on each axis.
     t_max: [f64; 3],
     t_delta: [f64; 3],
-    lo: [i64; 3],
-    hi: [i64; 3],
+    /// Reciprocal direction (infinite on an axis the ray is parallel to).
+    inv: [f64; 3],
+}
+
+/// What a step of the walk did.
+enum Step {
+    /// Moved into a voxel of the same brick.
+    Within,
+    /// Moved into another brick.
+    NewBrick,
+    /// Left the grid.
+    Left,
 }
 
 impl Walk {
-    fn new(o: &Vector3<f64>, d: &Vector3<f64>, t: f64, size: f64, lo: [i64; 3], hi: [i64; 3]) -> Walk {
-        let p = o + d * t;
-        let mut w = Walk { cell: [0; 3], step: [0; 3], t_max: [f64::INFINITY; 3], t_delta: [f64::INFINITY; 3], lo, hi };
-        for a in 0..3 {
-            let c = ((p[a] / size).floor() as i64).clamp(lo[a], hi[a]);
-            w.cell[a] = c;
-            if d[a] > 0.0 {
-                w.step[a] = 1;
-                w.t_max[a] = ((c + 1) as f64 * size - o[a]) / d[a];
-                w.t_delta[a] = size / d[a];
-            } else if d[a] < 0.0 {
-                w.step[a] = -1;
-                w.t_max[a] = (c as f64 * size - o[a]) / d[a];
-                w.t_delta[a] = -size / d[a];
-            }
-        }
+    /// Starts in the voxel holding the ray at range `t` (clamped into the grid).
+    fn new(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, t: f64) -> Walk {
+        let inv = [0, 1, 2].map(|a| 1.0 / d[a]);
+        let step = [0, 1, 2].map(|a| if d[a] > 0.0 { 1 } else if d[a] < 0.0 { -1 } else { 0 });
+        let t_delta = [0, 1, 2].map(|a| if step[a] == 0 { f64::INFINITY } else { grid.voxel * inv[a].abs() });
+        let cell = grid.voxel_of(&(o + d * t));
+        let mut w = Walk { cell, step, t_max: [f64::INFINITY; 3], t_delta, inv };
+        w.reset_t_max(grid, o);
         w
     }
 
-    /// Range at which the walk leaves the current cell.
+    fn reset_t_max(&mut self, grid: &Grid, o: &Vector3<f64>) {
+        for a in 0..3 {
+            if self.step[a] != 0 {
+                let face = self.cell[a] + i64::from(self.step[a] > 0);
+                self.t_max[a] = (face as f64 * grid.voxel - o[a]) * self.inv[a];
+            }
+        }
+    }
+
+    /// The brick holding the current voxel.
+    #[inline]
+    fn brick(&self) -> [i64; 3] {
+        self.cell.map(|c| c / BRICK)
+    }
+
+    /// Range at which the ray leaves the current voxel.
     #[inline]
     fn exit(&self) -> f64 {
         self.t_max[0].min(self.t_max[1]).min(self.t_max[2])
     }
 
-    /// Steps into the next cell; false when that leaves `lo..=hi`.
+    /// Steps into the next voxel.
     #[inline]
-    fn advance(&mut self) -> bool {
+    fn advance(&mut self, grid: &Grid) -> Step {
         let a = if self.t_max[0] <= self.t_max[1] && self.t_max[0] <= self.t_max[2] {
             0
         } else if self.t_max[1] <= self.t_max[2] {
@@ -56,9 +80,54 @@ impl Walk {
         } else {
             2
         };
-        self.cell[a] += self.step[a];
+        let c = self.cell[a] + self.step[a];
+        if c < 0 || c >= grid.dims[a] {
+            return Step::Left;
+        }
+        self.cell[a] = c;
         self.t_max[a] += self.t_delta[a];
-        self.cell[a] >= self.lo[a] && self.cell[a] <= self.hi[a]
+        let entered = if self.step[a] > 0 { 0 } else { BRICK - 1 };
+        if c % BRICK == entered { Step::NewBrick } else { Step::Within }
+    }
+
+    /// Moves to the first voxel past the box of bricks `lo..=hi` (which holds the current voxel)
+    /// and returns the range at which the ray leaves the box, or `None` when it leaves the grid
+    /// there.
+    fn leave_bricks(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, lo: [i64; 3], hi: [i64; 3]) -> Option<f64> {
+        let side = BRICK as f64 * grid.voxel;
+        let (mut t, mut axis) = (f64::INFINITY, 3);
+        for a in 0..3 {
+            if self.step[a] != 0 {
+                let face = if self.step[a] > 0 { hi[a] + 1 } else { lo[a] };
+                let ta = (face as f64 * side - o[a]) * self.inv[a];
+                if ta < t {
+                    (t, axis) = (ta, a);
+                }
+            }
+        }
+        if axis == 3 {
+            return None;
+        }
+        let across = if self.step[axis] > 0 { (hi[axis] + 1) * BRICK } else { lo[axis] * BRICK - 1 };
+        if across < 0 || across >= grid.dims[axis] {
+            return None;
+        }
+        for a in 0..3 {
+            self.cell[a] = if a == axis {
+                across
+            } else {
+                // Never behind the current voxel: the cells only move forward, so the walk ends.
+                let c = ((o[a] + d[a] * t) / grid.voxel).floor() as i64;
+                let c = match self.step[a] {
+                    1 => c.max(self.cell[a]),
+                    -1 => c.min(self.cell[a]),
+                    _ => self.cell[a],
+                };
+                c.clamp(lo[a] * BRICK, hi[a] * BRICK + BRICK - 1).clamp(0, grid.dims[a] - 1)
+            };
+        }
+        self.reset_t_max(grid, o);
+        Some(t)
     }
 }
 
@@ -72,58 +141,37 @@ impl Walk {
 /// tested: a third of the cube at reach 1, which is most of the march on a grazing ray through a
 /// surface's dilated shell.
 pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_start: f64, t_end: f64) -> Option<(f64, Vector3<f64>)> {
-    let side = BRICK as f64 * grid.voxel;
-    let top = [grid.dims[0] / BRICK - 1, grid.dims[1] / BRICK - 1, grid.dims[2] / BRICK - 1];
-    let mut bricks = Walk::new(o, d, t_start, side, [0; 3], top);
+    let mut walk = Walk::new(grid, o, d, t_start);
     let mut search = Candidates { best: None, last: None };
-    let mut t = t_start;
-    loop {
-        let exit = bricks.exit().max(t).min(t_end);
+    let done = |search: &Candidates| search.best.filter(|&(bt, _)| bt <= t_end);
+    'bricks: loop {
+        let b = walk.brick();
         // The clearance byte says "empty" without touching the 4× larger index.
-        let clearance = grid.clearance(bricks.cell);
-        if let Some(brick) = if clearance == 0 { grid.brick(bricks.cell) } else { None } {
-            let lo = bricks.cell.map(|c| c * BRICK);
-            let hi = lo.map(|c| c + BRICK - 1);
-            let mut voxels = Walk::new(o, d, t, grid.voxel, lo, hi);
-            let mut tv = t;
-            loop {
-                let tv_exit = voxels.exit().max(tv).min(exit);
-                if grid.is_set(brick, voxels.cell) {
-                    search.test_around(grid, o, d, tau, t_start, voxels.cell);
-                    if let Some(hit) = search.best.filter(|&(bt, _)| bt <= tv_exit) {
-                        return Some(hit);
-                    }
-                }
-                if tv_exit >= exit || !voxels.advance() {
-                    break;
-                }
-                tv = tv_exit;
+        let clearance = grid.clearance(b);
+        let Some(brick) = (if clearance == 0 { grid.brick(b) } else { None }) else {
+            let reach = (clearance.max(1) - 1) as i64;
+            match walk.leave_bricks(grid, o, d, b.map(|c| c - reach), b.map(|c| c + reach)) {
+                Some(t) if t < t_end => continue 'bricks,
+                _ => return done(&search),
             }
-        }
-        if exit >= t_end {
-            return search.best.filter(|&(bt, _)| bt <= t_end);
-        }
-        let jump = match clearance {
-            k if k >= 2 => {
-                let reach = (k - 1) as i64;
-                let lo = bricks.cell.map(|c| (c - reach) as f64 * side);
-                let hi = bricks.cell.map(|c| (c + reach + 1) as f64 * side);
-                clip_to_box(o, d, &Vector3::from(lo), &Vector3::from(hi)).map_or(exit, |(_, out)| out.min(t_end))
-            }
-            _ => exit,
         };
-        if jump > exit {
-            if jump >= t_end {
-                return search.best.filter(|&(bt, _)| bt <= t_end);
+        loop {
+            let exit = walk.exit().min(t_end);
+            if Grid::is_set(brick, walk.cell) {
+                search.test_around(grid, o, d, tau, t_start, walk.cell, (b, brick));
+                if let Some(hit) = search.best.filter(|&(bt, _)| bt <= exit) {
+                    return Some(hit);
+                }
             }
-            bricks = Walk::new(o, d, jump, side, [0; 3], top);
-            t = jump;
-            continue;
+            if exit >= t_end {
+                return done(&search);
+            }
+            match walk.advance(grid) {
+                Step::Within => {}
+                Step::NewBrick => continue 'bricks,
+                Step::Left => return done(&search),
+            }
         }
-        if !bricks.advance() {
-            return search.best.filter(|&(bt, _)| bt <= t_end);
-        }
-        t = exit;
     }
 }
 
@@ -135,9 +183,10 @@ struct Candidates {
 }
 
 impl Candidates {
-    /// Tests the points within reach of voxel `v` that the last tested voxel's neighbourhood did
-    /// not cover.
-    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3]) {
+    /// Tests the points within reach of voxel `v` (in `brick`) that the last tested voxel's
+    /// neighbourhood did not cover.
+    #[allow(clippy::too_many_arguments)]
+    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3], brick: ([i64; 3], &Brick)) {
         let r = grid.reach;
         let mut lo = [-r; 3];
         let mut hi = [r; 3];
@@ -150,19 +199,15 @@ impl Candidates {
             }
         }
         self.last = Some(v);
-        for dz in lo[2]..=hi[2] {
-            for dy in lo[1]..=hi[1] {
-                for dx in lo[0]..=hi[0] {
-                    grid.for_points_in([v[0] + dx, v[1] + dy, v[2] + dz], |p| {
-                        if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
-                            if self.best.is_none_or(|(bt, _)| t < bt) {
-                                self.best = Some((t, p));
-                            }
-                        }
-                    });
+        let lo = [0, 1, 2].map(|a| v[a] + lo[a]);
+        let hi = [0, 1, 2].map(|a| v[a] + hi[a]);
+        grid.for_points_in_box(lo, hi, brick, |p| {
+            if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
+                if self.best.is_none_or(|(bt, _)| t < bt) {
+                    self.best = Some((t, p));
                 }
             }
-        }
+        });
     }
 }
 

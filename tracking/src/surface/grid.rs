@@ -274,33 +274,54 @@ impl Grid {
         self.brick_linear(b).map_or(0, |l| self.clearance[l])
     }
 
-    /// Whether fine voxel `v` (inside the grid) is set.
+    /// Whether fine voxel `v` (inside the grid, in `brick`) is set.
     #[inline]
-    pub fn is_set(&self, brick: &Brick, v: [i64; 3]) -> bool {
+    pub fn is_set(brick: &Brick, v: [i64; 3]) -> bool {
         let l = Self::local(v);
         brick.bits[l / 64] >> (l % 64) & 1 == 1
     }
 
-    /// Calls `f` with every map point (grid coordinates) stored in voxel `v`.
+    /// Calls `f` with every map point (grid coordinates) stored in the voxels `lo..=hi` (per axis,
+    /// clipped to the grid). The box is cut along brick faces and each piece is read from its
+    /// brick's `filled` mask, a word per z-slice, so empty voxels cost one AND per slice rather than
+    /// a lookup each; `hint` is a brick the caller already holds, which saves the index lookup for
+    /// the piece it covers (usually the whole box).
     #[inline]
-    pub fn for_points_in(&self, v: [i64; 3], mut f: impl FnMut(Vector3<f64>)) {
-        if !self.contains(v) {
+    pub fn for_points_in_box(&self, lo: [i64; 3], hi: [i64; 3], hint: ([i64; 3], &Brick), mut f: impl FnMut(Vector3<f64>)) {
+        let lo: [i64; 3] = std::array::from_fn(|a| lo[a].max(0));
+        let hi: [i64; 3] = std::array::from_fn(|a| hi[a].min(self.dims[a] - 1));
+        if (0..3).any(|a| lo[a] > hi[a]) {
             return;
         }
-        let Some(brick) = self.brick([v[0] / BRICK, v[1] / BRICK, v[2] / BRICK]) else { return };
-        let l = Self::local(v);
-        let word = brick.filled[l / 64];
-        if word >> (l % 64) & 1 == 0 {
-            return;
-        }
-        let rank = brick.rank[l / 64] as usize + (word & ((1u64 << (l % 64)) - 1)).count_ones() as usize;
-        let at = brick.first_offset as usize + rank;
-        let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
         let side = BRICK as f64 * self.voxel;
-        let corner = Vector3::new((v[0] / BRICK) as f64, (v[1] / BRICK) as f64, (v[2] / BRICK) as f64) * side;
-        let first = brick.first_point as usize;
-        for q in &self.points[first + a..first + b] {
-            f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+        for bz in lo[2] / BRICK..=hi[2] / BRICK {
+            for by in lo[1] / BRICK..=hi[1] / BRICK {
+                for bx in lo[0] / BRICK..=hi[0] / BRICK {
+                    let b = [bx, by, bz];
+                    let Some(brick) = (if b == hint.0 { Some(hint.1) } else { self.brick(b) }) else { continue };
+                    // The piece in brick-local voxel coordinates.
+                    let l: [i64; 3] = std::array::from_fn(|a| lo[a].max(b[a] * BRICK) - b[a] * BRICK);
+                    let h: [i64; 3] = std::array::from_fn(|a| hi[a].min(b[a] * BRICK + BRICK - 1) - b[a] * BRICK);
+                    let row = ((1u64 << (h[0] - l[0] + 1)) - 1) << l[0];
+                    let slice = (l[1]..=h[1]).fold(0u64, |m, y| m | row << (BRICK * y));
+                    let corner = Vector3::new(bx as f64, by as f64, bz as f64) * side;
+                    let first = brick.first_point as usize;
+                    for z in l[2]..=h[2] {
+                        let word = brick.filled[z as usize];
+                        let mut m = word & slice;
+                        while m != 0 {
+                            let bit = m.trailing_zeros();
+                            m &= m - 1;
+                            let rank = brick.rank[z as usize] as usize + (word & ((1u64 << bit) - 1)).count_ones() as usize;
+                            let at = brick.first_offset as usize + rank;
+                            let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
+                            for q in &self.points[first + a..first + b] {
+                                f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+                            }
+                        }
+                    }
+                }
+            }
         }
     }
 
