@@ -90,10 +90,10 @@ impl Walk {
         if c % BRICK == entered { Step::NewBrick } else { Step::Within }
     }
 
-    /// Moves to the first voxel past the box of bricks `lo..=hi` (which holds the current voxel)
-    /// and returns the range at which the ray leaves the box, or `None` when it leaves the grid
-    /// there.
-    fn leave_bricks(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, lo: [i64; 3], hi: [i64; 3]) -> Option<f64> {
+    /// Range at which the ray leaves the box of bricks `lo..=hi` (which holds the current voxel),
+    /// and through which axis' face.
+    #[inline]
+    fn box_exit(&self, grid: &Grid, o: &Vector3<f64>, lo: [i64; 3], hi: [i64; 3]) -> (f64, usize) {
         let side = BRICK as f64 * grid.voxel;
         let (mut t, mut axis) = (f64::INFINITY, 3);
         for a in 0..3 {
@@ -105,12 +105,18 @@ impl Walk {
                 }
             }
         }
+        (t, axis)
+    }
+
+    /// Moves to the first voxel past the box of bricks `lo..=hi` (which holds the current voxel),
+    /// entered at range `t` through `axis` (see [`Walk::box_exit`]); false when that leaves the grid.
+    fn leave_box(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, (lo, hi): ([i64; 3], [i64; 3]), t: f64, axis: usize) -> bool {
         if axis == 3 {
-            return None;
+            return false;
         }
         let across = if self.step[axis] > 0 { (hi[axis] + 1) * BRICK } else { lo[axis] * BRICK - 1 };
         if across < 0 || across >= grid.dims[axis] {
-            return None;
+            return false;
         }
         for a in 0..3 {
             self.cell[a] = if a == axis {
@@ -127,7 +133,26 @@ impl Walk {
             };
         }
         self.reset_t_max(grid, o);
-        Some(t)
+        true
+    }
+
+    /// Leaves the empty brick `b` through the larger of two empty boxes around it: the cube its
+    /// clearance gives, and the block of columns empty from its height up ([`super::columns`]).
+    /// The range at which it left, or `None` when that leaves the grid.
+    fn skip_empty(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], clearance: u8) -> Option<f64> {
+        let reach = (clearance.max(1) - 1) as i64;
+        let mut bounds = (b.map(|c| c - reach), b.map(|c| c + reach));
+        let (mut t, mut axis) = self.box_exit(grid, o, bounds.0, bounds.1);
+        if let Some(level) = grid.columns.empty_above(b[0], b[1], b[2]) {
+            let side = 1i64 << level;
+            let lo = [b[0] & !(side - 1), b[1] & !(side - 1), grid.columns.top(level, b[0], b[1])];
+            let hi = [lo[0] + side - 1, lo[1] + side - 1, grid.bdims[2] - 1];
+            let (tc, ac) = self.box_exit(grid, o, lo, hi);
+            if tc > t {
+                (bounds, t, axis) = ((lo, hi), tc, ac);
+            }
+        }
+        self.leave_box(grid, o, d, bounds, t, axis).then_some(t)
     }
 }
 
@@ -149,8 +174,7 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
         // The clearance byte says "empty" without touching the 4× larger index.
         let clearance = grid.clearance(b);
         let Some(brick) = (if clearance == 0 { grid.brick(b) } else { None }) else {
-            let reach = (clearance.max(1) - 1) as i64;
-            match walk.leave_bricks(grid, o, d, b.map(|c| c - reach), b.map(|c| c + reach)) {
+            match walk.skip_empty(grid, o, d, b, clearance) {
                 Some(t) if t < t_end => continue 'bricks,
                 _ => return done(&search),
             }

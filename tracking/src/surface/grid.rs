@@ -22,6 +22,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
+use super::columns::ColumnTops;
 use crate::error::{Result, TrackingError};
 
 /// Fine voxels per brick side.
@@ -53,7 +54,10 @@ pub(crate) struct Grid {
     pub reach: i64,
     /// Size in fine voxels (multiples of [`BRICK`]).
     pub dims: [i64; 3],
-    bdims: [i64; 3],
+    /// Size in bricks.
+    pub bdims: [i64; 3],
+    /// The highest non-empty brick over each patch of columns, see [`super::columns`].
+    pub columns: ColumnTops,
     coarse: Vec<u32>,
     /// Per brick of the bounds, see [`super::clearance`].
     clearance: Vec<u8>,
@@ -95,6 +99,7 @@ impl Grid {
             bdims,
             coarse: vec![EMPTY; n_bricks],
             clearance: Vec::new(),
+            columns: ColumnTops::build([0; 3], |_| false),
             bricks: Vec::new(),
             offsets: Vec::new(),
             points: Vec::new(),
@@ -157,6 +162,7 @@ impl Grid {
             *c = remap[*c as usize];
         }
         grid.clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
+        grid.columns = ColumnTops::build(bdims, |i| grid.coarse[i] != EMPTY);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
@@ -353,6 +359,6 @@ impl Grid {
 
     /// Bytes held: see the module docs.
     pub fn memory_bytes(&self) -> usize {
-        self.coarse.len() * 5 + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
+        self.coarse.len() * 5 + self.columns.memory_bytes() + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
     }
 }

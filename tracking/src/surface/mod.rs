@@ -26,6 +26,7 @@
 //! precision.
 
 mod clearance;
+mod columns;
 pub mod config;
 mod dda;
 pub mod dtm;

@@ -1,0 +1,120 @@
+//! Column tops: how high the map reaches over each patch of the site, for skipping the air above it.
+//!
+//! A CCTV ray descends at a shallow angle (8–30°) and spends most of its march just above the
+//! surface, where the brick clearance of [`super::clearance`] is 1 or 2: the walk then visits every
+//! brick, several per brick of descent, and each visit reads the large per-brick index. Above the
+//! surface, though, whole columns are empty: a max-mipmap of the highest non-empty brick per brick
+//! column (the heightfield acceleration of Tevs et al. 2008, "Maximum mipmaps for fast, accurate,
+//! and scalable dynamic height field rendering") says, for the `2^l × 2^l` block of columns around
+//! the ray, up to which height everything is empty, so the walk jumps to where the ray leaves that
+//! block or comes down to its top. It is conservative for any map (overhangs and walls only make a
+//! column's top higher) and small: 2 bytes per column at level 0, 2.7 with the whole pyramid.
+
+/// A top too high for 16 bits: such a block is never taken as empty.
+const UNKNOWN: u16 = u16::MAX;
+/// Most levels kept: a block of 2^12 columns (3.3 km at 0.8 m bricks) is past any site.
+const MAX_LEVELS: usize = 13;
+
+/// The max-mipmap of the column tops.
+pub(crate) struct ColumnTops {
+    /// Per level, per block of `2^level × 2^level` columns (x fastest): one more than the highest
+    /// non-empty brick z in the block, 0 when the block is empty, [`UNKNOWN`] when too high to say.
+    levels: Vec<Vec<u16>>,
+    /// Blocks per axis at each level.
+    dims: Vec<[usize; 2]>,
+}
+
+impl ColumnTops {
+    /// Builds the tops over a dense `bdims` brick grid (x fastest) where `occupied(i)` says whether
+    /// linear brick `i` is non-empty.
+    pub fn build(bdims: [i64; 3], occupied: impl Fn(usize) -> bool) -> ColumnTops {
+        let [nx, ny, nz] = bdims.map(|v| v as usize);
+        let mut base = vec![0u16; nx * ny];
+        for z in 0..nz {
+            for column in 0..nx * ny {
+                if occupied(z * nx * ny + column) {
+                    base[column] = u16::try_from(z + 1).unwrap_or(UNKNOWN);
+                }
+            }
+        }
+        let mut levels = vec![base];
+        let mut dims = vec![[nx, ny]];
+        while levels.len() < MAX_LEVELS && dims[dims.len() - 1].iter().any(|&v| v > 1) {
+            let [px, py] = dims[dims.len() - 1];
+            let (qx, qy) = (px.div_ceil(2), py.div_ceil(2));
+            let prev = &levels[levels.len() - 1];
+            let mut next = vec![0u16; qx * qy];
+            for y in 0..py {
+                for x in 0..px {
+                    let up = &mut next[(y / 2) * qx + x / 2];
+                    *up = (*up).max(prev[y * px + x]);
+                }
+            }
+            levels.push(next);
+            dims.push([qx, qy]);
+        }
+        ColumnTops { levels, dims }
+    }
+
+    /// The largest block of columns around brick column (`x`, `y`) that is empty from brick height
+    /// `z` up: its level, or `None` when the column itself reaches `z` or higher.
+    #[inline]
+    pub fn empty_above(&self, x: i64, y: i64, z: i64) -> Option<u32> {
+        let (x, y) = (x as usize, y as usize);
+        let mut found = None;
+        for (level, (tops, &[nx, _])) in self.levels.iter().zip(&self.dims).enumerate() {
+            let top = tops[(y >> level) * nx + (x >> level)];
+            if top == UNKNOWN || i64::from(top) > z {
+                break;
+            }
+            found = Some(level as u32);
+        }
+        found
+    }
+
+    /// One more than the highest non-empty brick in the `level` block holding column (`x`, `y`).
+    #[inline]
+    pub fn top(&self, level: u32, x: i64, y: i64) -> i64 {
+        let l = level as usize;
+        i64::from(self.levels[l][((y as usize) >> l) * self.dims[l][0] + ((x as usize) >> l)])
+    }
+
+    /// Bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.levels.iter().map(|l| l.len() * 2).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_are_empty_above_their_highest_brick() {
+        let bdims = [6i64, 5, 4];
+        let full = [[1i64, 1, 0], [4, 3, 2], [5, 0, 1]];
+        let index = |c: [i64; 3]| ((c[2] * bdims[1] + c[1]) * bdims[0] + c[0]) as usize;
+        let set: Vec<usize> = full.iter().map(|&c| index(c)).collect();
+        let tops = ColumnTops::build(bdims, |i| set.contains(&i));
+        for y in 0..bdims[1] {
+            for x in 0..bdims[0] {
+                for z in 0..bdims[2] {
+                    match tops.empty_above(x, y, z) {
+                        None => assert!(full.iter().any(|c| c[0] == x && c[1] == y && c[2] >= z), "{x},{y},{z}"),
+                        Some(level) => {
+                            let top = tops.top(level, x, y);
+                            assert!(top <= z);
+                            let side = 1i64 << level;
+                            let (x0, y0) = (x / side * side, y / side * side);
+                            for c in &full {
+                                if c[0] >= x0 && c[0] < x0 + side && c[1] >= y0 && c[1] < y0 + side {
+                                    assert!(c[2] < top, "{c:?} in the block of {x},{y} at level {level}");
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
