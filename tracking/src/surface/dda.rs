@@ -14,7 +14,7 @@
 
 use nalgebra::Vector3;
 
-use super::grid::{Brick, Grid, BRICK};
+use super::grid::{Brick, Entry, Grid, BRICK};
 
 /// The fine-voxel walk of one ray.
 struct Walk {
@@ -136,6 +136,29 @@ impl Walk {
         true
     }
 
+    /// Whether the ray, from the current voxel of brick `b` to where it leaves the brick (or
+    /// `t_end`), passes through one of the z-slices in `slices` (bit z: local z = z). The exit
+    /// height is widened by a hair so rounding never skips a slice the ray touches.
+    #[inline]
+    fn meets_slices(&self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], slices: u8, t_end: f64) -> bool {
+        if slices == u8::MAX {
+            return true;
+        }
+        let t = self.box_exit(grid, o, b, b).0.min(t_end);
+        let z = (o[2] + d[2] * t) / grid.voxel - b[2] as f64 * BRICK as f64;
+        let here = self.cell[2] - b[2] * BRICK;
+        let lo = ((z - 1e-6).floor() as i64).clamp(0, BRICK - 1).min(here);
+        let hi = ((z + 1e-6).floor() as i64).clamp(0, BRICK - 1).max(here);
+        let span = ((1u32 << (hi - lo + 1)) - 1) << lo;
+        span & u32::from(slices) != 0
+    }
+
+    /// Leaves brick `b`; the range at which it left, or `None` when that leaves the grid.
+    fn leave_brick(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3]) -> Option<f64> {
+        let (t, axis) = self.box_exit(grid, o, b, b);
+        self.leave_box(grid, o, d, (b, b), t, axis).then_some(t)
+    }
+
     /// Leaves the empty brick `b` through the larger of two empty boxes around it: the cube its
     /// clearance gives, and the block of columns empty from its height up ([`super::columns`]).
     /// The range at which it left, or `None` when that leaves the grid.
@@ -171,13 +194,16 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
     let done = |search: &Candidates| search.best.filter(|&(bt, _)| bt <= t_end);
     'bricks: loop {
         let b = walk.brick();
-        // The clearance byte says "empty" without touching the 4× larger index.
-        let clearance = grid.clearance(b);
-        let Some(brick) = (if clearance == 0 { grid.brick(b) } else { None }) else {
-            match walk.skip_empty(grid, o, d, b, clearance) {
+        let brick = match grid.entry(b) {
+            Entry::Full(brick, slices) if walk.meets_slices(grid, o, d, b, slices, t_end) => brick,
+            Entry::Full(..) => match walk.leave_brick(grid, o, d, b) {
                 Some(t) if t < t_end => continue 'bricks,
                 _ => return done(&search),
-            }
+            },
+            Entry::Empty(clearance) => match walk.skip_empty(grid, o, d, b, clearance) {
+                Some(t) if t < t_end => continue 'bricks,
+                _ => return done(&search),
+            },
         };
         loop {
             let exit = walk.exit().min(t_end);

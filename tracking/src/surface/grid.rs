@@ -1,8 +1,11 @@
 //! The sparse two-level occupancy grid the fast path walks, and the map points it refines against.
 //!
-//! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds
-//! (4 bytes per brick, plus the clearance of [`super::clearance`]) says which bricks hold
-//! anything, so the walk skips empty space 8 voxels or more at a time. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
+//! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds,
+//! one 32-bit entry per brick, says which bricks hold anything, so the walk skips empty space 8
+//! voxels or more at a time. An empty brick's entry holds its clearance ([`super::clearance`]), a
+//! non-empty one's its slot and which of its 8 z-slices hold set voxels, so one read tells the walk
+//! how far it may jump, or that the ray's slices through the brick miss everything in it (the air
+//! over a ground brick's surface) without reading the brick. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
 //! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
 //! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
 //! keep those points, sorted by voxel and quantised to 16 bits per axis relative to the brick
@@ -13,7 +16,7 @@
 //! dominate on a sparse UAV map, where a brick holds a handful of points.
 //!
 //! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 152 bytes per
-//! non-empty brick and 5 bytes per brick of the bounds (index and [`super::clearance`]);
+//! non-empty brick and 4 bytes per brick of the bounds (the index);
 //! [`Grid::memory_bytes`] adds them up. A brick may hold at most 65 535 points (the map should be
 //! thinned; at 0.05 m a surface brick holds a few hundred).
 
@@ -28,8 +31,18 @@ use crate::error::{Result, TrackingError};
 /// Fine voxels per brick side.
 pub(crate) const BRICK: i64 = 8;
 const EMPTY: u32 = u32::MAX;
+/// Most non-empty bricks: a slot takes the low 24 bits of an index entry.
+const MAX_SLOTS: usize = 1 << 24;
 /// Largest coarse index we allocate (bricks over the bounds): 4 GiB of index would be absurd.
 const MAX_BRICKS: usize = 1 << 29;
+
+/// What the index says about a brick.
+pub(crate) enum Entry<'a> {
+    /// Nothing within τ of it; the clearance of [`super::clearance`].
+    Empty(u8),
+    /// The brick, and a mask of its z-slices (bit z: local z = z) that hold set voxels.
+    Full(&'a Brick, u8),
+}
 
 /// One non-empty brick.
 #[derive(Clone)]
@@ -58,9 +71,8 @@ pub(crate) struct Grid {
     pub bdims: [i64; 3],
     /// The highest non-empty brick over each patch of columns, see [`super::columns`].
     pub columns: ColumnTops,
+    /// Per brick of the bounds: a slot (while building), then its [`Entry`] packed (see [`Grid::entry`]).
     coarse: Vec<u32>,
-    /// Per brick of the bounds, see [`super::clearance`].
-    clearance: Vec<u8>,
     bricks: Vec<Brick>,
     offsets: Vec<u16>,
     points: Vec<[u16; 3]>,
@@ -98,7 +110,6 @@ impl Grid {
             dims,
             bdims,
             coarse: vec![EMPTY; n_bricks],
-            clearance: Vec::new(),
             columns: ColumnTops::build([0; 3], |_| false),
             bricks: Vec::new(),
             offsets: Vec::new(),
@@ -161,7 +172,13 @@ impl Grid {
             let c = &mut grid.coarse[l as usize];
             *c = remap[*c as usize];
         }
-        grid.clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
+        if grid.bricks.len() > MAX_SLOTS {
+            return Err(TrackingError::Input(format!(
+                "{} non-empty {brick_side:.2} m bricks (at most {MAX_SLOTS}): use a larger voxel or a smaller map",
+                grid.bricks.len()
+            )));
+        }
+        let clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
         grid.columns = ColumnTops::build(bdims, |i| grid.coarse[i] != EMPTY);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
@@ -195,6 +212,15 @@ impl Grid {
                 brick.rank[w] = brick.rank[w - 1] + brick.filled[w - 1].count_ones() as u16;
             }
             start = end;
+        }
+        for (entry, &c) in grid.coarse.iter_mut().zip(&clearance) {
+            *entry = match *entry {
+                EMPTY => u32::from(c),
+                slot => {
+                    let slices = grid.bricks[slot as usize].bits.iter().enumerate().fold(0u32, |m, (z, &w)| m | u32::from(w != 0) << z);
+                    slices << 24 | slot
+                }
+            };
         }
         Ok(grid)
     }
@@ -267,17 +293,26 @@ impl Grid {
         Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64) * (BRICK as f64 * self.voxel)
     }
 
+    /// The index entry of brick `b` (inside the grid; outside it reads as empty with clearance 0).
+    /// Packed: the top 8 bits are the slice mask, never 0 for a non-empty brick; with a mask the
+    /// low 24 bits are the slot, without one the low 8 bits are the clearance.
+    #[inline]
+    pub fn entry(&self, b: [i64; 3]) -> Entry<'_> {
+        let Some(l) = self.brick_linear(b) else { return Entry::Empty(0) };
+        let e = self.coarse[l];
+        match (e >> 24) as u8 {
+            0 => Entry::Empty(e as u8),
+            slices => Entry::Full(&self.bricks[(e & 0xFF_FFFF) as usize], slices),
+        }
+    }
+
     /// The brick at brick coordinates `b`, if it is non-empty.
     #[inline]
     pub fn brick(&self, b: [i64; 3]) -> Option<&Brick> {
-        let slot = self.coarse[self.brick_linear(b)?];
-        (slot != EMPTY).then(|| &self.bricks[slot as usize])
-    }
-
-    /// Chessboard distance in bricks from brick `b` (inside the grid) to the nearest non-empty one.
-    #[inline]
-    pub fn clearance(&self, b: [i64; 3]) -> u8 {
-        self.brick_linear(b).map_or(0, |l| self.clearance[l])
+        match self.entry(b) {
+            Entry::Full(brick, _) => Some(brick),
+            Entry::Empty(_) => None,
+        }
     }
 
     /// Whether fine voxel `v` (inside the grid, in `brick`) is set.
@@ -334,11 +369,8 @@ impl Grid {
     /// Every stored point, site frame (as quantised), in storage order.
     pub fn site_points(&self) -> Vec<Point3<f64>> {
         let mut out = Vec::with_capacity(self.points.len());
-        for (l, &slot) in self.coarse.iter().enumerate() {
-            if slot == EMPTY {
-                continue;
-            }
-            let brick = &self.bricks[slot as usize];
+        for l in 0..self.coarse.len() {
+            let Some(brick) = self.brick(self.brick_coords(l)) else { continue };
             let filled: usize = brick.filled.iter().map(|w| w.count_ones() as usize).sum();
             if filled == 0 {
                 continue;
@@ -359,6 +391,6 @@ impl Grid {
 
     /// Bytes held: see the module docs.
     pub fn memory_bytes(&self) -> usize {
-        self.coarse.len() * 5 + self.columns.memory_bytes() + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
+        self.coarse.len() * 4 + self.columns.memory_bytes() + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
     }
 }
