@@ -5,7 +5,9 @@
 //! voxels or more at a time. An empty brick's entry holds its clearance ([`super::clearance`]), a
 //! non-empty one's its slot and which of its 8 z-slices hold set voxels, so one read tells the walk
 //! how far it may jump, or that the ray's slices through the brick miss everything in it (the air
-//! over a ground brick's surface) without reading the brick. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
+//! over a ground brick's surface) without reading the brick. The index is laid out in tiles of 4×4
+//! bricks in x–y, one 64-byte cache line each: a CCTV ray runs nearly level over the surface, and
+//! in raster order every step in y or z would be a new line. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
 //! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
 //! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
 //! keep those points, sorted by voxel and quantised to 16 bits per axis relative to the brick
@@ -28,6 +30,8 @@ use rayon::prelude::*;
 use super::columns::ColumnTops;
 use crate::error::{Result, TrackingError};
 
+/// Bricks per side of an index tile (x and y; a tile is one brick high).
+const TILE: i64 = 4;
 /// Fine voxels per brick side.
 pub(crate) const BRICK: i64 = 8;
 const EMPTY: u32 = u32::MAX;
@@ -69,6 +73,8 @@ pub(crate) struct Grid {
     pub dims: [i64; 3],
     /// Size in bricks.
     pub bdims: [i64; 3],
+    /// Index tiles per axis in x and y.
+    tiles: [i64; 2],
     /// The highest non-empty brick over each patch of columns, see [`super::columns`].
     pub columns: ColumnTops,
     /// Per brick of the bounds: a slot (while building), then its [`Entry`] packed (see [`Grid::entry`]).
@@ -91,7 +97,8 @@ impl Grid {
             dims[i] = (n + BRICK - 1) / BRICK * BRICK;
         }
         let bdims = [dims[0] / BRICK, dims[1] / BRICK, dims[2] / BRICK];
-        let n_bricks = bdims.iter().try_fold(1usize, |a, &b| a.checked_mul(b as usize)).unwrap_or(usize::MAX);
+        let tiles = [(bdims[0] + TILE - 1) / TILE, (bdims[1] + TILE - 1) / TILE];
+        let n_bricks = [tiles[0] * TILE, tiles[1] * TILE, bdims[2]].iter().try_fold(1usize, |a, &b| a.checked_mul(b as usize)).unwrap_or(usize::MAX);
         if n_bricks > MAX_BRICKS {
             return Err(TrackingError::Input(format!(
                 "map bounds {:.0}×{:.0}×{:.0} m need {n_bricks} bricks of {:.2} m: too many; use a larger voxel",
@@ -109,6 +116,7 @@ impl Grid {
             reach: (tau / voxel).ceil() as i64,
             dims,
             bdims,
+            tiles,
             coarse: vec![EMPTY; n_bricks],
             columns: ColumnTops::build([0; 3], |_| false),
             bricks: Vec::new(),
@@ -178,8 +186,9 @@ impl Grid {
                 grid.bricks.len()
             )));
         }
-        let clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
-        grid.columns = ColumnTops::build(bdims, |i| grid.coarse[i] != EMPTY);
+        let occupied = |raster: usize| grid.brick_linear(grid.raster_coords(raster)).is_some_and(|l| grid.coarse[l] != EMPTY);
+        let clearance = super::clearance::chessboard_distances(bdims, occupied);
+        grid.columns = ColumnTops::build(bdims, occupied);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
@@ -213,8 +222,10 @@ impl Grid {
             }
             start = end;
         }
-        for (entry, &c) in grid.coarse.iter_mut().zip(&clearance) {
-            *entry = match *entry {
+        for l in 0..grid.coarse.len() {
+            let b = grid.brick_coords(l);
+            let c = grid.contains_brick(b).then(|| clearance[((b[2] * bdims[1] + b[1]) * bdims[0] + b[0]) as usize]).unwrap_or(0);
+            grid.coarse[l] = match grid.coarse[l] {
                 EMPTY => u32::from(c),
                 slot => {
                     let slices = grid.bricks[slot as usize].bits.iter().enumerate().fold(0u32, |m, (z, &w)| m | u32::from(w != 0) << z);
@@ -277,12 +288,28 @@ impl Grid {
     }
 
     #[inline]
-    fn brick_linear(&self, b: [i64; 3]) -> Option<usize> {
-        let d = self.bdims;
-        ((0..3).all(|a| b[a] >= 0 && b[a] < d[a])).then(|| ((b[2] * d[1] + b[1]) * d[0] + b[0]) as usize)
+    fn contains_brick(&self, b: [i64; 3]) -> bool {
+        (0..3).all(|a| b[a] >= 0 && b[a] < self.bdims[a])
     }
 
+    /// Where brick `b` sits in the tiled index (see the module docs).
+    #[inline]
+    fn brick_linear(&self, b: [i64; 3]) -> Option<usize> {
+        let tiles = self.tiles;
+        let tile = (b[2] * tiles[1] + b[1] / TILE) * tiles[0] + b[0] / TILE;
+        self.contains_brick(b).then(|| (tile * TILE * TILE + (b[1] % TILE) * TILE + b[0] % TILE) as usize)
+    }
+
+    /// The brick at tiled index `l` (past the bounds for the tiles' padding).
     fn brick_coords(&self, l: usize) -> [i64; 3] {
+        let l = l as i64;
+        let tiles = self.tiles;
+        let (tile, within) = (l / (TILE * TILE), l % (TILE * TILE));
+        [tile % tiles[0] * TILE + within % TILE, tile / tiles[0] % tiles[1] * TILE + within / TILE, tile / (tiles[0] * tiles[1])]
+    }
+
+    /// The brick at raster index `l` (x fastest over the bounds).
+    fn raster_coords(&self, l: usize) -> [i64; 3] {
         let l = l as i64;
         let d = self.bdims;
         [l % d[0], (l / d[0]) % d[1], l / (d[0] * d[1])]
