@@ -59,6 +59,15 @@ pub(crate) fn chessboard_distances(dims: [i64; 3], occupied: impl Fn(usize) -> b
     dist
 }
 
+/// For tests: the occupancy of a raster `dims` brick grid where exactly the bricks `full` are set,
+/// and the raster index of a brick.
+#[cfg(test)]
+pub(crate) fn occupied_in(dims: [i64; 3], full: &[[i64; 3]]) -> (impl Fn(usize) -> bool, impl Fn([i64; 3]) -> usize) {
+    let index = move |c: [i64; 3]| ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize;
+    let set: Vec<usize> = full.iter().map(|&c| index(c)).collect();
+    (move |i| set.contains(&i), index)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -67,9 +76,8 @@ mod tests {
     fn distances_match_brute_force_chessboard() {
         let dims = [9i64, 7, 5];
         let full = [[1i64, 2, 0], [7, 6, 4], [4, 3, 2]];
-        let index = |c: [i64; 3]| ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize;
-        let set: Vec<usize> = full.iter().map(|&c| index(c)).collect();
-        let dist = chessboard_distances(dims, |i| set.contains(&i));
+        let (occupied, index) = occupied_in(dims, &full);
+        let dist = chessboard_distances(dims, occupied);
         for z in 0..dims[2] {
             for y in 0..dims[1] {
                 for x in 0..dims[0] {

@@ -93,9 +93,7 @@ mod tests {
     fn blocks_are_empty_above_their_highest_brick() {
         let bdims = [6i64, 5, 4];
         let full = [[1i64, 1, 0], [4, 3, 2], [5, 0, 1]];
-        let index = |c: [i64; 3]| ((c[2] * bdims[1] + c[1]) * bdims[0] + c[0]) as usize;
-        let set: Vec<usize> = full.iter().map(|&c| index(c)).collect();
-        let tops = ColumnTops::build(bdims, |i| set.contains(&i));
+        let tops = ColumnTops::build(bdims, super::super::clearance::occupied_in(bdims, &full).0);
         for y in 0..bdims[1] {
             for x in 0..bdims[0] {
                 for z in 0..bdims[2] {

@@ -7,10 +7,12 @@
 //! this way is the exact first range of the continuous rule, not a sample of it; the reference's
 //! sphere tracing finds the same range up to its minimum step.
 //!
-//! The walk is a single fine-voxel walk per ray: it looks a brick up only when it crosses a brick
-//! face, and an empty brick's clearance moves it to where the ray leaves the empty cube around
-//! that brick, with the exit axis' cell set exactly (so every jump makes progress whatever the
-//! rounding). The direction's reciprocals are computed once, so the walk does no division.
+//! The walk is a single fine-voxel walk per ray: it reads the brick index only when it crosses a
+//! brick face. From an empty brick it jumps to where the ray leaves the larger of two empty boxes:
+//! the cube the brick's clearance gives, or the block of columns empty from the ray's height up
+//! ([`super::columns`]); a non-empty brick whose set z-slices the ray does not pass through is
+//! crossed in one step. A jump sets the exit axis' cell exactly, so it makes progress whatever the
+//! rounding. The direction's reciprocals are computed once, so the walk does no division.
 
 use nalgebra::Vector3;
 

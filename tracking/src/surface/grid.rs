@@ -1,26 +1,30 @@
 //! The sparse two-level occupancy grid the fast path walks, and the map points it refines against.
 //!
-//! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds,
-//! one 32-bit entry per brick, says which bricks hold anything, so the walk skips empty space 8
-//! voxels or more at a time. An empty brick's entry holds its clearance ([`super::clearance`]), a
-//! non-empty one's its slot and which of its 8 z-slices hold set voxels, so one read tells the walk
-//! how far it may jump, or that the ray's slices through the brick miss everything in it (the air
-//! over a ground brick's surface) without reading the brick. The index is laid out in tiles of 4×4
-//! bricks in x–y, one 64-byte cache line each: a CCTV ray runs nearly level over the surface, and
-//! in raster order every step in y or z would be a new line. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
-//! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
-//! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
-//! keep those points, sorted by voxel and quantised to 16 bits per axis relative to the brick
-//! corner (resolution `8·voxel / 65535`, 12 µm at the default 0.1 m), with a 512-bit mask of the
-//! voxels that hold points and one 16-bit offset per such voxel (found by rank: popcount), so the
-//! exact test in a set voxel reads only the few points of the voxels within τ of it and rejects
-//! an empty neighbour from the brick header alone. A dense offset table per brick (1 kB) would
+//! Fine voxels of side `voxel` are grouped in bricks of 8³. A brick holds 512 occupancy bits,
+//! **dilated by τ**: a voxel is set when its box lies within τ of some map point, so every place
+//! where a ray comes within τ of a point lies in a set voxel and "first set voxel along the walk"
+//! never skips a hit. Bricks that contain points also keep those points, sorted by voxel and
+//! quantised to 16 bits per axis relative to the brick corner (resolution `8·voxel / 65535`,
+//! 12 µm at the default 0.1 m), with a 512-bit mask of the voxels that hold points (a word per
+//! z-slice) and one 16-bit offset per such voxel (found by rank: popcount), so the exact test in
+//! a set voxel reads only the few points of the voxels within τ of it, and finds the filled ones
+//! among its neighbours with a mask AND per slice. A dense offset table per brick (1 kB) would
 //! dominate on a sparse UAV map, where a brick holds a handful of points.
 //!
-//! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 152 bytes per
-//! non-empty brick and 4 bytes per brick of the bounds (the index);
-//! [`Grid::memory_bytes`] adds them up. A brick may hold at most 65 535 points (the map should be
-//! thinned; at 0.05 m a surface brick holds a few hundred).
+//! A dense index over the bounds, one 32-bit entry per brick, says which bricks hold anything.
+//! An empty brick's entry holds its clearance ([`super::clearance`]), a non-empty one's its slot
+//! and which of its 8 z-slices hold set voxels, so one read tells the walk how far it may jump, or
+//! that the ray's slices through the brick miss everything in it (the air over a ground brick's
+//! surface) without reading the brick. The index is laid out in tiles of 4×4 bricks in x–y, one
+//! 64-byte cache line each: a CCTV ray runs nearly level over the surface, and in raster order
+//! every step in y or z would be a new line. Over it, [`super::columns`] keeps how high the map
+//! reaches per patch of columns.
+//!
+//! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 136 bytes per
+//! non-empty brick, 4 bytes per brick of the bounds (the index, padded to whole tiles) and ~2.7
+//! bytes per brick column ([`super::columns`]); [`Grid::memory_bytes`] adds them up. A brick may
+//! hold at most 65 535 points (the map should be thinned; at 0.05 m a surface brick holds a few
+//! hundred), and the map at most 2²⁴ non-empty bricks.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -54,8 +58,6 @@ pub(crate) struct Brick {
     bits: [u64; 8],
     /// Which voxels hold points of their own (a subset of `bits`' support).
     filled: [u64; 8],
-    /// Filled voxels in the words before each word of `filled`: a voxel's rank among them.
-    rank: [u16; 8],
     first_point: u32,
     /// Start of this brick's run in `Grid::offsets`: per filled voxel in order, where its points
     /// start (relative to `first_point`), then one entry for the end.
@@ -173,7 +175,7 @@ impl Grid {
             let words: [u64; 8] = std::array::from_fn(|w| b[w].load(Ordering::Relaxed));
             if words.iter().any(|&w| w != 0) {
                 remap[slot] = grid.bricks.len() as u32;
-                grid.bricks.push(Brick { bits: words, filled: [0; 8], rank: [0; 8], first_point: 0, first_offset: 0 });
+                grid.bricks.push(Brick { bits: words, filled: [0; 8], first_point: 0, first_offset: 0 });
             }
         }
         for &l in &candidates {
@@ -217,9 +219,6 @@ impl Grid {
                 grid.points.push(std::array::from_fn(|a| (rel[a] / quantum).round().clamp(0.0, 65535.0) as u16));
             }
             grid.offsets.push((end - start) as u16);
-            for w in 1..8 {
-                brick.rank[w] = brick.rank[w - 1] + brick.filled[w - 1].count_ones() as u16;
-            }
             start = end;
         }
         for l in 0..grid.coarse.len() {
@@ -374,19 +373,22 @@ impl Grid {
                     let slice = (l[1]..=h[1]).fold(0u64, |m, y| m | row << (BRICK * y));
                     let corner = Vector3::new(bx as f64, by as f64, bz as f64) * side;
                     let first = brick.first_point as usize;
+                    // A voxel's rank among the filled ones: the popcount of the words before its own.
+                    let mut before: usize = brick.filled[..l[2] as usize].iter().map(|w| w.count_ones() as usize).sum();
                     for z in l[2]..=h[2] {
                         let word = brick.filled[z as usize];
                         let mut m = word & slice;
                         while m != 0 {
                             let bit = m.trailing_zeros();
                             m &= m - 1;
-                            let rank = brick.rank[z as usize] as usize + (word & ((1u64 << bit) - 1)).count_ones() as usize;
+                            let rank = before + (word & ((1u64 << bit) - 1)).count_ones() as usize;
                             let at = brick.first_offset as usize + rank;
                             let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
                             for q in &self.points[first + a..first + b] {
                                 f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
                             }
                         }
+                        before += word.count_ones() as usize;
                     }
                 }
             }

@@ -5,8 +5,8 @@
 //! the hit is the first place along the ray closer than τ to a map point. [`SurfaceMap`] is built
 //! once from the points and answers that question two ways:
 //!
-//! - [`SurfaceMap::march`], the fast path: a two-level voxel DDA with empty-space skipping
-//!   ([`grid`], [`dda`]) whose occupancy is dilated by τ, an exact ray–ball test in the first set
+//! - [`SurfaceMap::march`], the fast path: one fine-voxel DDA with empty-space skipping by brick
+//!   clearance and column tops ([`grid`], [`dda`], [`columns`]) whose occupancy is dilated by τ, an exact ray–ball test in the first set
 //!   voxels (so the range is the rule's exact first range, not a sample), then sub-voxel
 //!   refinement ([`refine`]) against precomputed local planes ([`planes`]);
 //! - [`SurfaceMap::march_reference`], the rule by k-d tree sphere tracing ([`reference`]), for
@@ -17,9 +17,9 @@
 //! [`SurfaceMap::normal_at`].
 //!
 //! Memory (see [`SurfaceMap::memory_bytes`]): about 8 bytes per point for the points and their
-//! voxel offsets, plus 152 bytes per non-empty 0.8 m brick, plus ~37 bytes per plane cell, plus
-//! the coarse index (5 bytes per brick of the bounds) and DTM; on the synthetic small site
-//! (0.57 M points) that is ≈ 70 bytes per map point. The reference's k-d tree,
+//! voxel offsets, plus 136 bytes per non-empty 0.8 m brick, plus ~37 bytes per plane cell, plus
+//! the coarse index (4 bytes per brick of the bounds) and DTM; on the synthetic small site
+//! (0.57 M points) that is ≈ 68 bytes per map point, on the paper-scale site (11.6 M) ≈ 15. The reference's k-d tree,
 //! built only when first used, adds ~40 bytes per point.
 //!
 //! Coordinates inside are relative to the grid corner (f64), so UTM-sized site offsets cost no
