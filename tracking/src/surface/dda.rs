@@ -43,7 +43,7 @@ impl Walk {
     /// Starts in the voxel holding the ray at range `t` (clamped into the grid).
     fn new(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, t: f64) -> Walk {
         let inv = [0, 1, 2].map(|a| 1.0 / d[a]);
-        let step = [0, 1, 2].map(|a| if d[a] > 0.0 { 1 } else if d[a] < 0.0 { -1 } else { 0 });
+        let step = [0, 1, 2].map(|a| i64::from(d[a] > 0.0) - i64::from(d[a] < 0.0));
         let t_delta = [0, 1, 2].map(|a| if step[a] == 0 { f64::INFINITY } else { grid.voxel * inv[a].abs() });
         let cell = grid.voxel_of(&(o + d * t));
         let mut w = Walk { cell, step, t_max: [f64::INFINITY; 3], t_delta, inv };

@@ -420,6 +420,7 @@ impl Grid {
 
     /// Bytes held: see the module docs.
     pub fn memory_bytes(&self) -> usize {
-        self.coarse.len() * 4 + self.columns.memory_bytes() + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
+        let index = self.coarse.len() * 4 + self.columns.memory_bytes();
+        index + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
     }
 }
