@@ -1,54 +1,80 @@
-//! The fast path's coarse stage: a two-level 3D DDA (Amanatides & Woo) through the bricks and
-//! their fine voxels, and in each set voxel the exact paper rule — the first range at which the ray
-//! comes within τ of a stored point, solved in closed form per candidate point (ray ∩ τ-ball).
+//! The fast path's coarse stage: one 3D DDA (Amanatides & Woo) over the fine voxels, skipping
+//! empty bricks by their clearance, and in each set voxel the exact paper rule — the first range
+//! at which the ray comes within τ of a stored point, solved in closed form per candidate point
+//! (ray ∩ τ-ball).
 //!
 //! Because the voxel bits are dilated conservatively (see [`super::grid`]), the first range found
 //! this way is the exact first range of the continuous rule, not a sample of it; the reference's
 //! sphere tracing finds the same range up to its minimum step.
+//!
+//! The walk is a single fine-voxel walk per ray: it reads the brick index only when it crosses a
+//! brick face. From an empty brick it jumps to where the ray leaves the larger of two empty boxes:
+//! the cube the brick's clearance gives, or the block of columns empty from the ray's height up
+//! ([`super::columns`]); a non-empty brick whose set z-slices the ray does not pass through is
+//! crossed in one step. A jump sets the exit axis' cell exactly, so it makes progress whatever the
+//! rounding. The direction's reciprocals are computed once, so the walk does no division.
 
 use nalgebra::Vector3;
 
-use super::grid::{Grid, BRICK};
+use super::grid::{Brick, Entry, Grid, BRICK};
 
-/// A DDA walk over cells of side `size` restricted to cells `lo..=hi` per axis.
+/// The fine-voxel walk of one ray.
 struct Walk {
     cell: [i64; 3],
     step: [i64; 3],
+    /// Range at which the ray crosses the next voxel face on each axis.
     t_max: [f64; 3],
     t_delta: [f64; 3],
-    lo: [i64; 3],
-    hi: [i64; 3],
+    /// Reciprocal direction (infinite on an axis the ray is parallel to).
+    inv: [f64; 3],
+}
+
+/// What a step of the walk did.
+enum Step {
+    /// Moved into a voxel of the same brick.
+    Within,
+    /// Moved into another brick.
+    NewBrick,
+    /// Left the grid.
+    Left,
 }
 
 impl Walk {
-    fn new(o: &Vector3<f64>, d: &Vector3<f64>, t: f64, size: f64, lo: [i64; 3], hi: [i64; 3]) -> Walk {
-        let p = o + d * t;
-        let mut w = Walk { cell: [0; 3], step: [0; 3], t_max: [f64::INFINITY; 3], t_delta: [f64::INFINITY; 3], lo, hi };
-        for a in 0..3 {
-            let c = ((p[a] / size).floor() as i64).clamp(lo[a], hi[a]);
-            w.cell[a] = c;
-            if d[a] > 0.0 {
-                w.step[a] = 1;
-                w.t_max[a] = ((c + 1) as f64 * size - o[a]) / d[a];
-                w.t_delta[a] = size / d[a];
-            } else if d[a] < 0.0 {
-                w.step[a] = -1;
-                w.t_max[a] = (c as f64 * size - o[a]) / d[a];
-                w.t_delta[a] = -size / d[a];
-            }
-        }
+    /// Starts in the voxel holding the ray at range `t` (clamped into the grid).
+    fn new(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, t: f64) -> Walk {
+        let inv = [0, 1, 2].map(|a| 1.0 / d[a]);
+        let step = [0, 1, 2].map(|a| i64::from(d[a] > 0.0) - i64::from(d[a] < 0.0));
+        let t_delta = [0, 1, 2].map(|a| if step[a] == 0 { f64::INFINITY } else { grid.voxel * inv[a].abs() });
+        let cell = grid.voxel_of(&(o + d * t));
+        let mut w = Walk { cell, step, t_max: [f64::INFINITY; 3], t_delta, inv };
+        w.reset_t_max(grid, o);
         w
     }
 
-    /// Range at which the walk leaves the current cell.
+    fn reset_t_max(&mut self, grid: &Grid, o: &Vector3<f64>) {
+        for a in 0..3 {
+            if self.step[a] != 0 {
+                let face = self.cell[a] + i64::from(self.step[a] > 0);
+                self.t_max[a] = (face as f64 * grid.voxel - o[a]) * self.inv[a];
+            }
+        }
+    }
+
+    /// The brick holding the current voxel.
+    #[inline]
+    fn brick(&self) -> [i64; 3] {
+        self.cell.map(|c| c / BRICK)
+    }
+
+    /// Range at which the ray leaves the current voxel.
     #[inline]
     fn exit(&self) -> f64 {
         self.t_max[0].min(self.t_max[1]).min(self.t_max[2])
     }
 
-    /// Steps into the next cell; false when that leaves `lo..=hi`.
+    /// Steps into the next voxel.
     #[inline]
-    fn advance(&mut self) -> bool {
+    fn advance(&mut self, grid: &Grid) -> Step {
         let a = if self.t_max[0] <= self.t_max[1] && self.t_max[0] <= self.t_max[2] {
             0
         } else if self.t_max[1] <= self.t_max[2] {
@@ -56,9 +82,102 @@ impl Walk {
         } else {
             2
         };
-        self.cell[a] += self.step[a];
+        let c = self.cell[a] + self.step[a];
+        if c < 0 || c >= grid.dims[a] {
+            return Step::Left;
+        }
+        self.cell[a] = c;
         self.t_max[a] += self.t_delta[a];
-        self.cell[a] >= self.lo[a] && self.cell[a] <= self.hi[a]
+        let entered = if self.step[a] > 0 { 0 } else { BRICK - 1 };
+        if c % BRICK == entered { Step::NewBrick } else { Step::Within }
+    }
+
+    /// Range at which the ray leaves the box of bricks `lo..=hi` (which holds the current voxel),
+    /// and through which axis' face.
+    #[inline]
+    fn box_exit(&self, grid: &Grid, o: &Vector3<f64>, lo: [i64; 3], hi: [i64; 3]) -> (f64, usize) {
+        let side = BRICK as f64 * grid.voxel;
+        let (mut t, mut axis) = (f64::INFINITY, 3);
+        for a in 0..3 {
+            if self.step[a] != 0 {
+                let face = if self.step[a] > 0 { hi[a] + 1 } else { lo[a] };
+                let ta = (face as f64 * side - o[a]) * self.inv[a];
+                if ta < t {
+                    (t, axis) = (ta, a);
+                }
+            }
+        }
+        (t, axis)
+    }
+
+    /// Moves to the first voxel past the box of bricks `lo..=hi` (which holds the current voxel),
+    /// entered at range `t` through `axis` (see [`Walk::box_exit`]); false when that leaves the grid.
+    fn leave_box(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, (lo, hi): ([i64; 3], [i64; 3]), t: f64, axis: usize) -> bool {
+        if axis == 3 {
+            return false;
+        }
+        let across = if self.step[axis] > 0 { (hi[axis] + 1) * BRICK } else { lo[axis] * BRICK - 1 };
+        if across < 0 || across >= grid.dims[axis] {
+            return false;
+        }
+        for a in 0..3 {
+            self.cell[a] = if a == axis {
+                across
+            } else {
+                // Never behind the current voxel: the cells only move forward, so the walk ends.
+                let c = ((o[a] + d[a] * t) / grid.voxel).floor() as i64;
+                let c = match self.step[a] {
+                    1 => c.max(self.cell[a]),
+                    -1 => c.min(self.cell[a]),
+                    _ => self.cell[a],
+                };
+                c.clamp(lo[a] * BRICK, hi[a] * BRICK + BRICK - 1).clamp(0, grid.dims[a] - 1)
+            };
+        }
+        self.reset_t_max(grid, o);
+        true
+    }
+
+    /// Whether the ray, from the current voxel of brick `b` to where it leaves the brick (or
+    /// `t_end`), passes through one of the z-slices in `slices` (bit z: local z = z). The exit
+    /// height is widened by a hair so rounding never skips a slice the ray touches.
+    #[inline]
+    fn meets_slices(&self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], slices: u8, t_end: f64) -> bool {
+        if slices == u8::MAX {
+            return true;
+        }
+        let t = self.box_exit(grid, o, b, b).0.min(t_end);
+        let z = (o[2] + d[2] * t) / grid.voxel - b[2] as f64 * BRICK as f64;
+        let here = self.cell[2] - b[2] * BRICK;
+        let lo = ((z - 1e-6).floor() as i64).clamp(0, BRICK - 1).min(here);
+        let hi = ((z + 1e-6).floor() as i64).clamp(0, BRICK - 1).max(here);
+        let span = ((1u32 << (hi - lo + 1)) - 1) << lo;
+        span & u32::from(slices) != 0
+    }
+
+    /// Leaves brick `b`; the range at which it left, or `None` when that leaves the grid.
+    fn leave_brick(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3]) -> Option<f64> {
+        let (t, axis) = self.box_exit(grid, o, b, b);
+        self.leave_box(grid, o, d, (b, b), t, axis).then_some(t)
+    }
+
+    /// Leaves the empty brick `b` through the larger of two empty boxes around it: the cube its
+    /// clearance gives, and the block of columns empty from its height up ([`super::columns`]).
+    /// The range at which it left, or `None` when that leaves the grid.
+    fn skip_empty(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], clearance: u8) -> Option<f64> {
+        let reach = (clearance.max(1) - 1) as i64;
+        let mut bounds = (b.map(|c| c - reach), b.map(|c| c + reach));
+        let (mut t, mut axis) = self.box_exit(grid, o, bounds.0, bounds.1);
+        if let Some(level) = grid.columns.empty_above(b[0], b[1], b[2]) {
+            let side = 1i64 << level;
+            let lo = [b[0] & !(side - 1), b[1] & !(side - 1), grid.columns.top(level, b[0], b[1])];
+            let hi = [lo[0] + side - 1, lo[1] + side - 1, grid.bdims[2] - 1];
+            let (tc, ac) = self.box_exit(grid, o, lo, hi);
+            if tc > t {
+                (bounds, t, axis) = ((lo, hi), tc, ac);
+            }
+        }
+        self.leave_box(grid, o, d, bounds, t, axis).then_some(t)
     }
 }
 
@@ -72,58 +191,39 @@ impl Walk {
 /// tested: a third of the cube at reach 1, which is most of the march on a grazing ray through a
 /// surface's dilated shell.
 pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_start: f64, t_end: f64) -> Option<(f64, Vector3<f64>)> {
-    let side = BRICK as f64 * grid.voxel;
-    let top = [grid.dims[0] / BRICK - 1, grid.dims[1] / BRICK - 1, grid.dims[2] / BRICK - 1];
-    let mut bricks = Walk::new(o, d, t_start, side, [0; 3], top);
+    let mut walk = Walk::new(grid, o, d, t_start);
     let mut search = Candidates { best: None, last: None };
-    let mut t = t_start;
-    loop {
-        let exit = bricks.exit().max(t).min(t_end);
-        // The clearance byte says "empty" without touching the 4× larger index.
-        let clearance = grid.clearance(bricks.cell);
-        if let Some(brick) = if clearance == 0 { grid.brick(bricks.cell) } else { None } {
-            let lo = bricks.cell.map(|c| c * BRICK);
-            let hi = lo.map(|c| c + BRICK - 1);
-            let mut voxels = Walk::new(o, d, t, grid.voxel, lo, hi);
-            let mut tv = t;
-            loop {
-                let tv_exit = voxels.exit().max(tv).min(exit);
-                if grid.is_set(brick, voxels.cell) {
-                    search.test_around(grid, o, d, tau, t_start, voxels.cell);
-                    if let Some(hit) = search.best.filter(|&(bt, _)| bt <= tv_exit) {
-                        return Some(hit);
-                    }
-                }
-                if tv_exit >= exit || !voxels.advance() {
-                    break;
-                }
-                tv = tv_exit;
-            }
-        }
-        if exit >= t_end {
-            return search.best.filter(|&(bt, _)| bt <= t_end);
-        }
-        let jump = match clearance {
-            k if k >= 2 => {
-                let reach = (k - 1) as i64;
-                let lo = bricks.cell.map(|c| (c - reach) as f64 * side);
-                let hi = bricks.cell.map(|c| (c + reach + 1) as f64 * side);
-                clip_to_box(o, d, &Vector3::from(lo), &Vector3::from(hi)).map_or(exit, |(_, out)| out.min(t_end))
-            }
-            _ => exit,
+    let done = |search: &Candidates| search.best.filter(|&(bt, _)| bt <= t_end);
+    'bricks: loop {
+        let b = walk.brick();
+        let brick = match grid.entry(b) {
+            Entry::Full(brick, slices) if walk.meets_slices(grid, o, d, b, slices, t_end) => brick,
+            Entry::Full(..) => match walk.leave_brick(grid, o, d, b) {
+                Some(t) if t < t_end => continue 'bricks,
+                _ => return done(&search),
+            },
+            Entry::Empty(clearance) => match walk.skip_empty(grid, o, d, b, clearance) {
+                Some(t) if t < t_end => continue 'bricks,
+                _ => return done(&search),
+            },
         };
-        if jump > exit {
-            if jump >= t_end {
-                return search.best.filter(|&(bt, _)| bt <= t_end);
+        loop {
+            let exit = walk.exit().min(t_end);
+            if Grid::is_set(brick, walk.cell) {
+                search.test_around(grid, o, d, tau, t_start, walk.cell, (b, brick));
+                if let Some(hit) = search.best.filter(|&(bt, _)| bt <= exit) {
+                    return Some(hit);
+                }
             }
-            bricks = Walk::new(o, d, jump, side, [0; 3], top);
-            t = jump;
-            continue;
+            if exit >= t_end {
+                return done(&search);
+            }
+            match walk.advance(grid) {
+                Step::Within => {}
+                Step::NewBrick => continue 'bricks,
+                Step::Left => return done(&search),
+            }
         }
-        if !bricks.advance() {
-            return search.best.filter(|&(bt, _)| bt <= t_end);
-        }
-        t = exit;
     }
 }
 
@@ -135,9 +235,10 @@ struct Candidates {
 }
 
 impl Candidates {
-    /// Tests the points within reach of voxel `v` that the last tested voxel's neighbourhood did
-    /// not cover.
-    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3]) {
+    /// Tests the points within reach of voxel `v` (in `brick`) that the last tested voxel's
+    /// neighbourhood did not cover.
+    #[allow(clippy::too_many_arguments)]
+    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3], brick: ([i64; 3], &Brick)) {
         let r = grid.reach;
         let mut lo = [-r; 3];
         let mut hi = [r; 3];
@@ -150,19 +251,15 @@ impl Candidates {
             }
         }
         self.last = Some(v);
-        for dz in lo[2]..=hi[2] {
-            for dy in lo[1]..=hi[1] {
-                for dx in lo[0]..=hi[0] {
-                    grid.for_points_in([v[0] + dx, v[1] + dy, v[2] + dz], |p| {
-                        if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
-                            if self.best.is_none_or(|(bt, _)| t < bt) {
-                                self.best = Some((t, p));
-                            }
-                        }
-                    });
+        let lo = [0, 1, 2].map(|a| v[a] + lo[a]);
+        let hi = [0, 1, 2].map(|a| v[a] + hi[a]);
+        grid.for_points_in_box(lo, hi, brick, |p| {
+            if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
+                if self.best.is_none_or(|(bt, _)| t < bt) {
+                    self.best = Some((t, p));
                 }
             }
-        }
+        });
     }
 }
 

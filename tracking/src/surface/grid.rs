@@ -1,34 +1,56 @@
 //! The sparse two-level occupancy grid the fast path walks, and the map points it refines against.
 //!
-//! Fine voxels of side `voxel` are grouped in bricks of 8³. A dense coarse index over the bounds
-//! (4 bytes per brick, plus the clearance of [`super::clearance`]) says which bricks hold
-//! anything, so the walk skips empty space 8 voxels or more at a time. A brick holds 512 occupancy bits, **dilated by τ**: a voxel is set when its box lies
-//! within τ of some map point, so every place where a ray comes within τ of a point lies in a set
-//! voxel and "first set voxel along the walk" never skips a hit. Bricks that contain points also
-//! keep those points, sorted by voxel and quantised to 16 bits per axis relative to the brick
-//! corner (resolution `8·voxel / 65535`, 12 µm at the default 0.1 m), with a 512-bit mask of the
-//! voxels that hold points and one 16-bit offset per such voxel (found by rank: popcount), so the
-//! exact test in a set voxel reads only the few points of the voxels within τ of it and rejects
-//! an empty neighbour from the brick header alone. A dense offset table per brick (1 kB) would
+//! Fine voxels of side `voxel` are grouped in bricks of 8³. A brick holds 512 occupancy bits,
+//! **dilated by τ**: a voxel is set when its box lies within τ of some map point, so every place
+//! where a ray comes within τ of a point lies in a set voxel and "first set voxel along the walk"
+//! never skips a hit. Bricks that contain points also keep those points, sorted by voxel and
+//! quantised to 16 bits per axis relative to the brick corner (resolution `8·voxel / 65535`,
+//! 12 µm at the default 0.1 m), with a 512-bit mask of the voxels that hold points (a word per
+//! z-slice) and one 16-bit offset per such voxel (found by rank: popcount), so the exact test in
+//! a set voxel reads only the few points of the voxels within τ of it, and finds the filled ones
+//! among its neighbours with a mask AND per slice. A dense offset table per brick (1 kB) would
 //! dominate on a sparse UAV map, where a brick holds a handful of points.
 //!
-//! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 152 bytes per
-//! non-empty brick and 5 bytes per brick of the bounds (index and [`super::clearance`]);
-//! [`Grid::memory_bytes`] adds them up. A brick may hold at most 65 535 points (the map should be
-//! thinned; at 0.05 m a surface brick holds a few hundred).
+//! A dense index over the bounds, one 32-bit entry per brick, says which bricks hold anything.
+//! An empty brick's entry holds its clearance ([`super::clearance`]), a non-empty one's its slot
+//! and which of its 8 z-slices hold set voxels, so one read tells the walk how far it may jump, or
+//! that the ray's slices through the brick miss everything in it (the air over a ground brick's
+//! surface) without reading the brick. The index is laid out in tiles of 4×4 bricks in x–y, one
+//! 64-byte cache line each: a CCTV ray runs nearly level over the surface, and in raster order
+//! every step in y or z would be a new line. Over it, [`super::columns`] keeps how high the map
+//! reaches per patch of columns.
+//!
+//! Memory: 6 bytes per point, 2 bytes per filled voxel (+2 per brick with points), 136 bytes per
+//! non-empty brick, 4 bytes per brick of the bounds (the index, padded to whole tiles) and ~2.7
+//! bytes per brick column ([`super::columns`]); [`Grid::memory_bytes`] adds them up. A brick may
+//! hold at most 65 535 points (the map should be thinned; at 0.05 m a surface brick holds a few
+//! hundred), and the map at most 2²⁴ non-empty bricks.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
+use super::columns::ColumnTops;
 use crate::error::{Result, TrackingError};
 
+/// Bricks per side of an index tile (x and y; a tile is one brick high).
+const TILE: i64 = 4;
 /// Fine voxels per brick side.
 pub(crate) const BRICK: i64 = 8;
 const EMPTY: u32 = u32::MAX;
+/// Most non-empty bricks: a slot takes the low 24 bits of an index entry.
+const MAX_SLOTS: usize = 1 << 24;
 /// Largest coarse index we allocate (bricks over the bounds): 4 GiB of index would be absurd.
 const MAX_BRICKS: usize = 1 << 29;
+
+/// What the index says about a brick.
+pub(crate) enum Entry<'a> {
+    /// Nothing within τ of it; the clearance of [`super::clearance`].
+    Empty(u8),
+    /// The brick, and a mask of its z-slices (bit z: local z = z) that hold set voxels.
+    Full(&'a Brick, u8),
+}
 
 /// One non-empty brick.
 #[derive(Clone)]
@@ -36,8 +58,6 @@ pub(crate) struct Brick {
     bits: [u64; 8],
     /// Which voxels hold points of their own (a subset of `bits`' support).
     filled: [u64; 8],
-    /// Filled voxels in the words before each word of `filled`: a voxel's rank among them.
-    rank: [u16; 8],
     first_point: u32,
     /// Start of this brick's run in `Grid::offsets`: per filled voxel in order, where its points
     /// start (relative to `first_point`), then one entry for the end.
@@ -53,10 +73,14 @@ pub(crate) struct Grid {
     pub reach: i64,
     /// Size in fine voxels (multiples of [`BRICK`]).
     pub dims: [i64; 3],
-    bdims: [i64; 3],
+    /// Size in bricks.
+    pub bdims: [i64; 3],
+    /// Index tiles per axis in x and y.
+    tiles: [i64; 2],
+    /// The highest non-empty brick over each patch of columns, see [`super::columns`].
+    pub columns: ColumnTops,
+    /// Per brick of the bounds: a slot (while building), then its [`Entry`] packed (see [`Grid::entry`]).
     coarse: Vec<u32>,
-    /// Per brick of the bounds, see [`super::clearance`].
-    clearance: Vec<u8>,
     bricks: Vec<Brick>,
     offsets: Vec<u16>,
     points: Vec<[u16; 3]>,
@@ -75,7 +99,8 @@ impl Grid {
             dims[i] = (n + BRICK - 1) / BRICK * BRICK;
         }
         let bdims = [dims[0] / BRICK, dims[1] / BRICK, dims[2] / BRICK];
-        let n_bricks = bdims.iter().try_fold(1usize, |a, &b| a.checked_mul(b as usize)).unwrap_or(usize::MAX);
+        let tiles = [(bdims[0] + TILE - 1) / TILE, (bdims[1] + TILE - 1) / TILE];
+        let n_bricks = [tiles[0] * TILE, tiles[1] * TILE, bdims[2]].iter().try_fold(1usize, |a, &b| a.checked_mul(b as usize)).unwrap_or(usize::MAX);
         if n_bricks > MAX_BRICKS {
             return Err(TrackingError::Input(format!(
                 "map bounds {:.0}×{:.0}×{:.0} m need {n_bricks} bricks of {:.2} m: too many; use a larger voxel",
@@ -93,8 +118,9 @@ impl Grid {
             reach: (tau / voxel).ceil() as i64,
             dims,
             bdims,
+            tiles,
             coarse: vec![EMPTY; n_bricks],
-            clearance: Vec::new(),
+            columns: ColumnTops::build([0; 3], |_| false),
             bricks: Vec::new(),
             offsets: Vec::new(),
             points: Vec::new(),
@@ -149,14 +175,22 @@ impl Grid {
             let words: [u64; 8] = std::array::from_fn(|w| b[w].load(Ordering::Relaxed));
             if words.iter().any(|&w| w != 0) {
                 remap[slot] = grid.bricks.len() as u32;
-                grid.bricks.push(Brick { bits: words, filled: [0; 8], rank: [0; 8], first_point: 0, first_offset: 0 });
+                grid.bricks.push(Brick { bits: words, filled: [0; 8], first_point: 0, first_offset: 0 });
             }
         }
         for &l in &candidates {
             let c = &mut grid.coarse[l as usize];
             *c = remap[*c as usize];
         }
-        grid.clearance = super::clearance::chessboard_distances(bdims, |i| grid.coarse[i] != EMPTY);
+        if grid.bricks.len() > MAX_SLOTS {
+            return Err(TrackingError::Input(format!(
+                "{} non-empty {brick_side:.2} m bricks (at most {MAX_SLOTS}): use a larger voxel or a smaller map",
+                grid.bricks.len()
+            )));
+        }
+        let occupied = |raster: usize| grid.brick_linear(grid.raster_coords(raster)).is_some_and(|l| grid.coarse[l] != EMPTY);
+        let clearance = super::clearance::chessboard_distances(bdims, occupied);
+        grid.columns = ColumnTops::build(bdims, occupied);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
@@ -185,10 +219,18 @@ impl Grid {
                 grid.points.push(std::array::from_fn(|a| (rel[a] / quantum).round().clamp(0.0, 65535.0) as u16));
             }
             grid.offsets.push((end - start) as u16);
-            for w in 1..8 {
-                brick.rank[w] = brick.rank[w - 1] + brick.filled[w - 1].count_ones() as u16;
-            }
             start = end;
+        }
+        for l in 0..grid.coarse.len() {
+            let b = grid.brick_coords(l);
+            let c = grid.contains_brick(b).then(|| clearance[((b[2] * bdims[1] + b[1]) * bdims[0] + b[0]) as usize]).unwrap_or(0);
+            grid.coarse[l] = match grid.coarse[l] {
+                EMPTY => u32::from(c),
+                slot => {
+                    let slices = grid.bricks[slot as usize].bits.iter().enumerate().fold(0u32, |m, (z, &w)| m | u32::from(w != 0) << z);
+                    slices << 24 | slot
+                }
+            };
         }
         Ok(grid)
     }
@@ -245,12 +287,28 @@ impl Grid {
     }
 
     #[inline]
-    fn brick_linear(&self, b: [i64; 3]) -> Option<usize> {
-        let d = self.bdims;
-        ((0..3).all(|a| b[a] >= 0 && b[a] < d[a])).then(|| ((b[2] * d[1] + b[1]) * d[0] + b[0]) as usize)
+    fn contains_brick(&self, b: [i64; 3]) -> bool {
+        (0..3).all(|a| b[a] >= 0 && b[a] < self.bdims[a])
     }
 
+    /// Where brick `b` sits in the tiled index (see the module docs).
+    #[inline]
+    fn brick_linear(&self, b: [i64; 3]) -> Option<usize> {
+        let tiles = self.tiles;
+        let tile = (b[2] * tiles[1] + b[1] / TILE) * tiles[0] + b[0] / TILE;
+        self.contains_brick(b).then(|| (tile * TILE * TILE + (b[1] % TILE) * TILE + b[0] % TILE) as usize)
+    }
+
+    /// The brick at tiled index `l` (past the bounds for the tiles' padding).
     fn brick_coords(&self, l: usize) -> [i64; 3] {
+        let l = l as i64;
+        let tiles = self.tiles;
+        let (tile, within) = (l / (TILE * TILE), l % (TILE * TILE));
+        [tile % tiles[0] * TILE + within % TILE, tile / tiles[0] % tiles[1] * TILE + within / TILE, tile / (tiles[0] * tiles[1])]
+    }
+
+    /// The brick at raster index `l` (x fastest over the bounds).
+    fn raster_coords(&self, l: usize) -> [i64; 3] {
         let l = l as i64;
         let d = self.bdims;
         [l % d[0], (l / d[0]) % d[1], l / (d[0] * d[1])]
@@ -261,57 +319,87 @@ impl Grid {
         Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64) * (BRICK as f64 * self.voxel)
     }
 
+    /// The index entry of brick `b` (inside the grid; outside it reads as empty with clearance 0).
+    /// Packed: the top 8 bits are the slice mask, never 0 for a non-empty brick; with a mask the
+    /// low 24 bits are the slot, without one the low 8 bits are the clearance.
+    #[inline]
+    pub fn entry(&self, b: [i64; 3]) -> Entry<'_> {
+        let Some(l) = self.brick_linear(b) else { return Entry::Empty(0) };
+        let e = self.coarse[l];
+        match (e >> 24) as u8 {
+            0 => Entry::Empty(e as u8),
+            slices => Entry::Full(&self.bricks[(e & 0xFF_FFFF) as usize], slices),
+        }
+    }
+
     /// The brick at brick coordinates `b`, if it is non-empty.
     #[inline]
     pub fn brick(&self, b: [i64; 3]) -> Option<&Brick> {
-        let slot = self.coarse[self.brick_linear(b)?];
-        (slot != EMPTY).then(|| &self.bricks[slot as usize])
+        match self.entry(b) {
+            Entry::Full(brick, _) => Some(brick),
+            Entry::Empty(_) => None,
+        }
     }
 
-    /// Chessboard distance in bricks from brick `b` (inside the grid) to the nearest non-empty one.
+    /// Whether fine voxel `v` (inside the grid, in `brick`) is set.
     #[inline]
-    pub fn clearance(&self, b: [i64; 3]) -> u8 {
-        self.brick_linear(b).map_or(0, |l| self.clearance[l])
-    }
-
-    /// Whether fine voxel `v` (inside the grid) is set.
-    #[inline]
-    pub fn is_set(&self, brick: &Brick, v: [i64; 3]) -> bool {
+    pub fn is_set(brick: &Brick, v: [i64; 3]) -> bool {
         let l = Self::local(v);
         brick.bits[l / 64] >> (l % 64) & 1 == 1
     }
 
-    /// Calls `f` with every map point (grid coordinates) stored in voxel `v`.
+    /// Calls `f` with every map point (grid coordinates) stored in the voxels `lo..=hi` (per axis,
+    /// clipped to the grid). The box is cut along brick faces and each piece is read from its
+    /// brick's `filled` mask, a word per z-slice, so empty voxels cost one AND per slice rather than
+    /// a lookup each; `hint` is a brick the caller already holds, which saves the index lookup for
+    /// the piece it covers (usually the whole box).
     #[inline]
-    pub fn for_points_in(&self, v: [i64; 3], mut f: impl FnMut(Vector3<f64>)) {
-        if !self.contains(v) {
+    pub fn for_points_in_box(&self, lo: [i64; 3], hi: [i64; 3], hint: ([i64; 3], &Brick), mut f: impl FnMut(Vector3<f64>)) {
+        let lo: [i64; 3] = std::array::from_fn(|a| lo[a].max(0));
+        let hi: [i64; 3] = std::array::from_fn(|a| hi[a].min(self.dims[a] - 1));
+        if (0..3).any(|a| lo[a] > hi[a]) {
             return;
         }
-        let Some(brick) = self.brick([v[0] / BRICK, v[1] / BRICK, v[2] / BRICK]) else { return };
-        let l = Self::local(v);
-        let word = brick.filled[l / 64];
-        if word >> (l % 64) & 1 == 0 {
-            return;
-        }
-        let rank = brick.rank[l / 64] as usize + (word & ((1u64 << (l % 64)) - 1)).count_ones() as usize;
-        let at = brick.first_offset as usize + rank;
-        let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
         let side = BRICK as f64 * self.voxel;
-        let corner = Vector3::new((v[0] / BRICK) as f64, (v[1] / BRICK) as f64, (v[2] / BRICK) as f64) * side;
-        let first = brick.first_point as usize;
-        for q in &self.points[first + a..first + b] {
-            f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+        for bz in lo[2] / BRICK..=hi[2] / BRICK {
+            for by in lo[1] / BRICK..=hi[1] / BRICK {
+                for bx in lo[0] / BRICK..=hi[0] / BRICK {
+                    let b = [bx, by, bz];
+                    let Some(brick) = (if b == hint.0 { Some(hint.1) } else { self.brick(b) }) else { continue };
+                    // The piece in brick-local voxel coordinates.
+                    let l: [i64; 3] = std::array::from_fn(|a| lo[a].max(b[a] * BRICK) - b[a] * BRICK);
+                    let h: [i64; 3] = std::array::from_fn(|a| hi[a].min(b[a] * BRICK + BRICK - 1) - b[a] * BRICK);
+                    let row = ((1u64 << (h[0] - l[0] + 1)) - 1) << l[0];
+                    let slice = (l[1]..=h[1]).fold(0u64, |m, y| m | row << (BRICK * y));
+                    let corner = Vector3::new(bx as f64, by as f64, bz as f64) * side;
+                    let first = brick.first_point as usize;
+                    // A voxel's rank among the filled ones: the popcount of the words before its own.
+                    let mut before: usize = brick.filled[..l[2] as usize].iter().map(|w| w.count_ones() as usize).sum();
+                    for z in l[2]..=h[2] {
+                        let word = brick.filled[z as usize];
+                        let mut m = word & slice;
+                        while m != 0 {
+                            let bit = m.trailing_zeros();
+                            m &= m - 1;
+                            let rank = before + (word & ((1u64 << bit) - 1)).count_ones() as usize;
+                            let at = brick.first_offset as usize + rank;
+                            let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
+                            for q in &self.points[first + a..first + b] {
+                                f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+                            }
+                        }
+                        before += word.count_ones() as usize;
+                    }
+                }
+            }
         }
     }
 
     /// Every stored point, site frame (as quantised), in storage order.
     pub fn site_points(&self) -> Vec<Point3<f64>> {
         let mut out = Vec::with_capacity(self.points.len());
-        for (l, &slot) in self.coarse.iter().enumerate() {
-            if slot == EMPTY {
-                continue;
-            }
-            let brick = &self.bricks[slot as usize];
+        for l in 0..self.coarse.len() {
+            let Some(brick) = self.brick(self.brick_coords(l)) else { continue };
             let filled: usize = brick.filled.iter().map(|w| w.count_ones() as usize).sum();
             if filled == 0 {
                 continue;
@@ -332,6 +420,7 @@ impl Grid {
 
     /// Bytes held: see the module docs.
     pub fn memory_bytes(&self) -> usize {
-        self.coarse.len() * 5 + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
+        let index = self.coarse.len() * 4 + self.columns.memory_bytes();
+        index + self.bricks.len() * std::mem::size_of::<Brick>() + self.offsets.len() * 2 + self.points.len() * 6
     }
 }
