@@ -62,13 +62,17 @@ pub struct SharedSighting {
 /// Settings. `Default` gives the values below.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointOptions {
-    /// Standard deviation of a click, pixels. Default 1.5.
+    /// Smallest standard deviation of a click, pixels. Default 1.5. A camera's clicks count with
+    /// the larger of this and the spread the starting pose leaves on them (σ per axis from its
+    /// residuals, over 2n − 6 degrees of freedom): clicks that the given pose fits to 20 px —
+    /// WILDTRACK's shipped calibration against clicks taken from its annotations — are not held to 1.5.
     pub click_std_px: f64,
     /// Huber threshold on a foot's normalised residual. Default 2.5.
     pub huber: f64,
     /// Fewest sightings a camera needs before its pose is refined. Default 30.
     pub min_sightings: usize,
-    /// A refined camera whose clicks' RMSE exceeds this keeps its pose, pixels. Default 3.0.
+    /// A refined camera whose clicks' RMSE exceeds this and 1.5 × the starting one keeps its
+    /// pose, pixels. Default 3.0.
     pub max_click_rmse_px: f64,
     /// Iteration limit. Default 30.
     pub max_iterations: usize,
@@ -144,7 +148,14 @@ pub fn refine_from_people(
             .collect()
     };
     let moving = slot.iter().flatten().count();
-    let problem = Problem { cameras, lenses: &lenses, sightings, ground, options, slot: &slot, moving };
+    let mut problem = Problem { cameras, lenses: &lenses, sightings, ground, options, slot: &slot, moving, click_std: Vec::new() };
+    problem.click_std = (0..cameras.len())
+        .map(|c| {
+            let n = cameras[c].clicks.len() as f64;
+            let spread = if n > 3.0 { problem.click_rmse(c, &start[c]) * (n / (2.0 * n - 6.0)).sqrt() } else { 0.0 };
+            if spread.is_finite() { spread.max(options.click_std_px) } else { options.click_std_px }
+        })
+        .collect();
     let mut state = State { poses: start.clone(), points: sightings.iter().map(|s| s.start).collect() };
     let mut iterations = 0;
     if moving > 0 {
@@ -156,8 +167,8 @@ pub fn refine_from_people(
             let after = (problem.click_rmse(c, &state.poses[c]), problem.foot_rmse(c, &state.poses, &state.points));
             let kept_because = if slot[c].is_none() {
                 Some(format!("{} shared sightings and {} clicks (needs {} and 4)", counts[c], cameras[c].clicks.len(), options.min_sightings))
-            } else if !(after.0 <= options.max_click_rmse_px) {
-                Some(format!("refined pose explains the clicks to {:.2} px only (limit {:.2})", after.0, options.max_click_rmse_px))
+            } else if !(after.0 <= options.max_click_rmse_px.max(1.5 * before.0)) {
+                Some(format!("refined pose explains the clicks to {:.2} px only (given pose {:.2}, limit {:.2})", after.0, before.0, options.max_click_rmse_px))
             } else if !(after.1 < before.1) {
                 Some(format!("feet not better explained ({:.2} px against {:.2})", after.1, before.1))
             } else {
@@ -186,6 +197,8 @@ struct Problem<'a> {
     options: &'a JointOptions,
     slot: &'a [Option<usize>],
     moving: usize,
+    /// Per camera, the σ its clicks count with.
+    click_std: Vec<f64>,
 }
 
 #[derive(Clone)]
@@ -231,7 +244,7 @@ impl Problem<'_> {
         for (c, pose) in state.poses.iter().enumerate().filter(|(c, _)| self.slot[*c].is_some()) {
             for k in self.cameras[c].clicks {
                 cost += self.residual(c, pose, &Point3::from(k.site), &k.pixel).map_or(f64::INFINITY, |r| r.norm_squared())
-                    / self.options.click_std_px.powi(2);
+                    / self.click_std[c].powi(2);
             }
         }
         for (s, p) in self.sightings.iter().zip(&state.points) {
@@ -264,7 +277,7 @@ impl Problem<'_> {
         };
         for (c, pose) in state.poses.iter().enumerate() {
             let Some(slot) = self.slot[c] else { continue };
-            let w = 1.0 / self.options.click_std_px.powi(2);
+            let w = 1.0 / self.click_std[c].powi(2);
             for k in self.cameras[c].clicks {
                 let x = Point3::from(k.site);
                 let (Some(r), Some(j)) = (self.residual(c, pose, &x, &k.pixel), pose_jacobian(c, &x, &k.pixel)) else { continue };
