@@ -19,10 +19,10 @@ use nalgebra::{Matrix4, Point3, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{RegistrationError, Result};
-use crate::estimation::{point_to_plane_step, weighted_rigid};
+use crate::estimation::{weighted_rigid, PlaneSystem};
 use crate::pose::{rotation_angle, transform_point};
 use crate::robust_kernel::RobustKernel;
-use crate::search::KdTree;
+use crate::search::{KdTree, PlaneMap};
 
 /// The error metric minimised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,8 +120,66 @@ impl IcpResult {
     }
 }
 
-/// Runs ICP from `init`. `dst_normals` is required for point-to-plane (same length as the tree's
-/// points; zero normals are skipped).
+/// What ICP aligns a source to: for a moved source point, the target point and normal it
+/// corresponds to within a distance. [`PointTarget`] (the target's own points through a k-d tree)
+/// and [`PlaneMap`] (a fine voxel map of local planes) implement it.
+pub trait IcpTarget: Sync {
+    /// The correspondence of `q`, if one lies within `max_distance`.
+    fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence>;
+    /// True when every correspondence carries a normal (point-to-plane can run).
+    fn has_normals(&self) -> bool;
+}
+
+/// A target point (or plane point) and its normal (zero when it has none: skipped by
+/// point-to-plane), with the squared distance that fitness and RMSE are counted on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correspondence {
+    /// The target point, or the point of the target plane.
+    pub point: Point3<f64>,
+    /// Its unit normal, or zero.
+    pub normal: Vector3<f64>,
+    /// Squared distance from the query: to the point for [`PointTarget`], to the plane for
+    /// [`PlaneMap`].
+    pub dist_sq: f64,
+}
+
+/// The target's own points: nearest neighbour by k-d tree, per-point normals when given.
+pub struct PointTarget<'a> {
+    /// The target points the tree was built over.
+    pub points: &'a [Point3<f64>],
+    /// Their k-d tree.
+    pub tree: &'a KdTree,
+    /// One normal per point (point-to-plane), or none (point-to-point only).
+    pub normals: Option<&'a [Vector3<f64>]>,
+}
+
+impl IcpTarget for PointTarget<'_> {
+    #[inline]
+    fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence> {
+        let n = self.tree.nearest_within(q, max_distance)?;
+        let normal = self.normals.map_or_else(Vector3::zeros, |nrm| nrm[n.index]);
+        Some(Correspondence { point: self.points[n.index], normal, dist_sq: n.dist_sq })
+    }
+
+    fn has_normals(&self) -> bool {
+        self.normals.is_some_and(|n| n.len() == self.points.len())
+    }
+}
+
+impl IcpTarget for PlaneMap {
+    #[inline]
+    fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence> {
+        let m = self.nearest_plane(q, max_distance)?;
+        Some(Correspondence { point: m.plane.point, normal: m.plane.normal, dist_sq: m.dist_sq })
+    }
+
+    fn has_normals(&self) -> bool {
+        true
+    }
+}
+
+/// Runs ICP from `init` against the target's points. `dst_normals` is required for point-to-plane
+/// (same length as the tree's points; zero normals are skipped).
 pub fn icp(
     src: &[Point3<f64>],
     dst: &[Point3<f64>],
@@ -133,19 +191,28 @@ pub fn icp(
     if src.len() < 6 || dst.len() < 6 {
         return Err(RegistrationError::InvalidInput(format!("ICP needs at least 6 points per cloud, got {} and {}", src.len(), dst.len())));
     }
+    if params.method == IcpMethod::PointToPlane && !dst_normals.is_some_and(|n| n.len() == dst.len()) {
+        return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
+    }
+    icp_to(src, &PointTarget { points: dst, tree: dst_tree, normals: dst_normals }, init, params)
+}
+
+/// Runs ICP from `init` against any [`IcpTarget`]. Point-to-point uses the correspondences'
+/// points only; against a [`PlaneMap`] those are plane centres, so point-to-plane is the metric to
+/// use there.
+pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
+    if src.len() < 6 {
+        return Err(RegistrationError::InvalidInput(format!("ICP needs at least 6 source points, got {}", src.len())));
+    }
     if params.distances.is_empty() || params.distances.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
     }
     if params.criteria.max_iterations == 0 {
         return Err(RegistrationError::InvalidParameter("ICP max_iterations must be at least 1".into()));
     }
-    let normals = match (params.method, dst_normals) {
-        (IcpMethod::PointToPlane, Some(n)) if n.len() == dst.len() => Some(n),
-        (IcpMethod::PointToPlane, _) => {
-            return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
-        }
-        (IcpMethod::PointToPoint, _) => None,
-    };
+    if params.method == IcpMethod::PointToPlane && !target.has_normals() {
+        return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
+    }
     let mut t = *init;
     let mut stages = Vec::new();
     let mut conditioning = 1.0;
@@ -155,16 +222,16 @@ pub fn icp(
         let mut stage = IcpStage { distance: dist, iterations: 0, converged: false, fitness: 0.0, inlier_rmse: 0.0 };
         let mut last_step = (f64::INFINITY, f64::INFINITY);
         for _ in 0..params.criteria.max_iterations {
-            let pairs: Vec<(Point3<f64>, usize, f64)> = src
-                .par_iter()
-                .filter_map(|p| {
-                    let q = transform_point(&t, p);
-                    let n = dst_tree.nearest_within(&q, dist)?;
-                    Some((q, n.index, n.dist_sq))
-                })
-                .collect();
-            let fit = pairs.len() as f64 / src.len() as f64;
-            let rmse = if pairs.is_empty() { 0.0 } else { (pairs.iter().map(|x| x.2).sum::<f64>() / pairs.len() as f64).sqrt() };
+            let (pairs, system) = match params.method {
+                IcpMethod::PointToPlane => (Vec::new(), Some(plane_system(src, target, &t, dist, &kernel))),
+                IcpMethod::PointToPoint => (correspondences(src, target, &t, dist), None),
+            };
+            let (count, sum_sq) = match &system {
+                Some(s) => (s.1, s.2),
+                None => (pairs.len(), pairs.iter().map(|x| x.1.dist_sq).sum::<f64>()),
+            };
+            let fit = count as f64 / src.len() as f64;
+            let rmse = if count == 0 { 0.0 } else { (sum_sq / count as f64).sqrt() };
             stage.fitness = fit;
             stage.inlier_rmse = rmse;
             if (fit - prev_fit).abs() < params.criteria.relative_fitness && (rmse - prev_rmse).abs() < params.criteria.relative_rmse {
@@ -174,31 +241,20 @@ pub fn icp(
             prev_fit = fit;
             prev_rmse = rmse;
             stage.iterations += 1;
-            let delta = match normals {
-                Some(nrm) => {
-                    let terms = pairs.iter().filter_map(|&(q, j, _)| {
-                        let n = nrm[j];
-                        if n == Vector3::zeros() {
-                            return None;
-                        }
-                        let r = n.dot(&(q - dst[j]));
-                        Some((q, dst[j], n, kernel.weight(r)))
-                    });
-                    let step = point_to_plane_step(terms);
-                    match step {
-                        Some(s) => {
-                            conditioning = s.conditioning;
-                            s.delta.to_homogeneous()
-                        }
-                        None => {
-                            // Singular normal equations: some motion is unconstrained.
-                            conditioning = 0.0;
-                            break;
-                        }
+            let delta = match system {
+                Some((system, _, _)) => match system.solve() {
+                    Some(s) => {
+                        conditioning = s.conditioning;
+                        s.delta.to_homogeneous()
                     }
-                }
+                    None => {
+                        // Singular normal equations: some motion is unconstrained.
+                        conditioning = 0.0;
+                        break;
+                    }
+                },
                 None => {
-                    let terms = pairs.iter().map(|&(q, j, d)| (q, dst[j], kernel.weight(d.sqrt())));
+                    let terms = pairs.iter().map(|&(q, c)| (q, c.point, kernel.weight(c.dist_sq.sqrt())));
                     match weighted_rigid(terms) {
                         Some(s) => s.to_matrix(),
                         None => break,
@@ -222,4 +278,34 @@ pub fn icp(
         stages.push(stage);
     }
     Ok(IcpResult { transform: t, stages, conditioning })
+}
+
+/// Every source point moved by `t` with its correspondence within `dist` (point-to-point needs them
+/// all at once for its closed form).
+fn correspondences(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64) -> Vec<(Point3<f64>, Correspondence)> {
+    src.par_iter()
+        .filter_map(|p| {
+            let q = transform_point(t, p);
+            Some((q, target.correspond(&q, dist)?))
+        })
+        .collect()
+}
+
+/// The point-to-plane system of one iteration, with the number of correspondences and the sum of
+/// their squared distances, summed per thread and merged: no correspondence list is held (at 18 M
+/// source points it would take 1.5 GB per iteration).
+fn plane_system(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64, kernel: &RobustKernel) -> (PlaneSystem, usize, f64) {
+    let reference = transform_point(t, &src[0]);
+    let empty = || (PlaneSystem::new(reference), 0usize, 0.0f64);
+    src.par_iter()
+        .fold(empty, |(mut system, n, sum), p| {
+            let q = transform_point(t, p);
+            let Some(c) = target.correspond(&q, dist) else { return (system, n, sum) };
+            // A correspondence without a normal counts for fitness but cannot pull.
+            if c.normal != Vector3::zeros() {
+                system.add(&q, &c.point, &c.normal, kernel.weight(c.normal.dot(&(q - c.point))));
+            }
+            (system, n + 1, sum + c.dist_sq)
+        })
+        .reduce(empty, |a, b| (a.0.merge(&b.0), a.1 + b.1, a.2 + b.2))
 }

@@ -7,7 +7,7 @@
 //! - registration, one concept per module: [`geodesy`] (WGS84/ECEF/ENU/UTM, georeferencing),
 //!   [`search`] (k-d trees), [`voxel`], [`normals`], [`features`] (FPFH), [`correspondence`]
 //!   (matching and pre-checks), [`estimation`] (Umeyama, point-to-plane), [`robust_kernel`],
-//!   [`ransac`], [`icp`], [`metrics`], [`pose`] (pose error, prior, 4×4 text), and [`pipeline`] which
+//!   [`ransac`], [`icp`], [`fine`] (the fine target: points or a plane map), [`metrics`], [`pose`] (pose error, prior, 4×4 text), and [`pipeline`] which
 //!   composes them behind one `align()` call. Their errors are [`RegistrationError`].
 //!
 //! Coordinates are `f64` throughout: uploaded files may carry projected (UTM) or geocentric (ECEF)
@@ -20,6 +20,7 @@ pub mod correspondence;
 pub mod error;
 pub mod estimation;
 pub mod features;
+pub mod fine;
 pub mod geodesy;
 pub mod icp;
 pub mod io;

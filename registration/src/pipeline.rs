@@ -29,7 +29,8 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::icp::{icp, ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
+use crate::fine::{prepare, Clouds, FineTarget};
+use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
@@ -76,6 +77,8 @@ pub struct Settings {
     pub icp_distances_voxels: Vec<f64>,
     /// ICP per-stage criteria (default 1e-6, 1e-6, 30).
     pub icp_criteria: ConvergenceCriteria,
+    /// What fine registration aligns the source to (default [`FineTarget::Auto`]).
+    pub fine: FineTarget,
     /// Fitness at one voxel below which the result is not trusted (default 0.2).
     pub min_fitness: f64,
     /// Point-to-plane conditioning below which the geometry is called degenerate (default 1e-3).
@@ -100,6 +103,7 @@ impl Default for Settings {
             icp_method: IcpMethod::PointToPlane,
             icp_distances_voxels: vec![4.0, 2.0, 1.0, 0.5],
             icp_criteria: ConvergenceCriteria::default(),
+            fine: FineTarget::Auto,
             min_fitness: 0.2,
             min_conditioning: 1e-3,
             seed: 0,
@@ -436,41 +440,19 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
 
     progress("icp", 0.6);
     let dst_tree = KdTree::new(&dst);
-    let dst_normals = match settings.icp_method {
-        IcpMethod::PointToPlane => {
-            // 20 neighbours (not 30) on the full target: the cloud is denser than the downsampled one.
-            let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 20, orientation: Orientation::None };
-            Some(estimate_normals(&dst, &dst_tree, &np))
-        }
-        IcpMethod::PointToPoint => None,
-    };
+    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree, dst_down: &dst_down, dst_down_tree: &dst_down_tree };
+    let cell = settings.fine.map_cell(dst.len(), voxel, settings.icp_method);
+    let fine = prepare(&clouds, cell, settings.icp_method, settings.normal_radius_voxels * voxel)?;
     lap("icp_normals", [0, dst.len()], &mut stages);
-    let distances: Vec<f64> = settings.icp_distances_voxels.iter().map(|d| d * voxel).collect();
-    let params_for = |d: &[f64]| IcpParams {
+    let params = IcpParams {
         method: settings.icp_method,
-        distances: d.to_vec(),
+        distances: settings.icp_distances_voxels.iter().map(|d| d * voxel).collect(),
         kernel: RobustKernel::Tukey(1.0),
         kernel_ratio: 1.0,
         criteria: settings.icp_criteria,
     };
-    let (coarse_d, fine_d) = distances.split_at(distances.len() - 1);
-    let (coarse_p, fine_p) = (params_for(coarse_d), params_for(fine_d));
     let score = |r: &IcpResult| r.stages.last().map_or(0.0, |s| s.fitness);
-    // Coarse stages move the downsampled source (they only need to get close); the last, finest
-    // stage uses every source point.
-    let run = |t: &Matrix4<f64>| -> Result<IcpResult> {
-        let mut stages = Vec::new();
-        let mut t = *t;
-        if !coarse_d.is_empty() {
-            let c = icp(&src_down, &dst, &dst_tree, dst_normals.as_deref(), &t, &coarse_p)?;
-            stages.extend(c.stages);
-            t = c.transform;
-        }
-        let mut f = icp(&src, &dst, &dst_tree, dst_normals.as_deref(), &t, &fine_p)?;
-        stages.extend(f.stages);
-        f.stages = stages;
-        Ok(f)
-    };
+    let run = |t: &Matrix4<f64>| fine.run(&clouds, t, &params);
     let mut kept: (IcpResult, &'static str) = match global_t {
         Some(t) => (run(&t)?, "global"),
         None => (run(&Matrix4::identity())?, "init"),

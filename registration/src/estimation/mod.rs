@@ -10,5 +10,5 @@
 pub mod point_to_plane;
 pub mod point_to_point;
 
-pub use point_to_plane::{point_to_plane_step, PlaneStep};
+pub use point_to_plane::{point_to_plane_step, PlaneStep, PlaneSystem};
 pub use point_to_point::{umeyama, weighted_rigid, Similarity};

@@ -4,14 +4,18 @@
 //!   needs (nearest one, k nearest within a radius, all within a radius). Coordinates are shifted to
 //!   the tree's own origin (the centre of the points' bounds) and held in `f32` there, so UTM- or
 //!   ECEF-sized inputs keep sub-millimetre resolution for any cloud up to ~10 km across.
+//! - [`PlaneMap`]: a fine voxel map (VGICP-style) holding, per occupied cell, the least-squares plane
+//!   of its 3×3×3 block; the target of fine ICP on large clouds, where per-point k-NN normals cost
+//!   minutes and a single noisy target point is a poor anchor. Cells are hashed with
+//!   [`cell_hash`]'s multiply-xorshift hasher.
 //! - [`feature_knn`]: exact k-nearest FPFH descriptors by blocked brute force (a GEMM), which
 //!   beats a k-d tree in 33 dimensions.
-//!
-//! No voxel hash map ships: with the bounded-radius query ICP uses, the tree has been fast enough at
-//! the sizes we measure; a VGICP-style voxel map is the next step for paper-scale clouds.
 
+pub mod cell_hash;
 mod feature_knn;
 mod kdtree;
+mod plane_map;
 
 pub use feature_knn::{feature_knn, feature_nn_both};
 pub use kdtree::{KdTree, Neighbour};
+pub use plane_map::{Plane, PlaneMap, PlaneMatch, MAX_RING, MIN_BLOCK_POINTS};

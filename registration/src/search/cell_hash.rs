@@ -1,0 +1,89 @@
+//! A hasher for packed voxel-cell keys.
+//!
+//! The standard library's SipHash guards maps against keys an attacker picks; cell keys are
+//! computed from coordinates, and at tens of millions of lookups per ICP iteration SipHash costs
+//! more than the memory access it precedes. This is the splitmix64 finaliser: one multiply-xorshift
+//! chain that spreads every key bit into both the low bits (hashbrown's bucket) and the high bits
+//! (its control byte). Keys are `u64`s packed from three cell indices ([`pack`]).
+
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// Hasher of `u64` cell keys (see the module docs).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        // Only reached by key types other than `u64`; fold the bytes in, then mix once in `finish`.
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.0 = self.0.rotate_left(23) ^ u64::from_le_bytes(word);
+        }
+    }
+
+    #[inline]
+    fn write_u64(&mut self, key: u64) {
+        self.0 ^= key;
+    }
+
+    #[inline]
+    fn finish(&self) -> u64 {
+        let mut x = self.0;
+        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        x ^ (x >> 31)
+    }
+}
+
+/// `HashMap<u64, V, CellHashBuilder>` hashes with [`CellHasher`].
+pub type CellHashBuilder = BuildHasherDefault<CellHasher>;
+
+/// Bits per axis of a packed key: 2²¹ cells per axis.
+pub const AXIS_BITS: u32 = 21;
+
+/// Largest cell index per axis.
+pub const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
+
+/// Packs three non-negative cell indices, each at most [`AXIS_MAX`], into one key.
+#[inline]
+pub fn pack(i: i64, j: i64, k: i64) -> u64 {
+    ((i as u64) << (2 * AXIS_BITS)) | ((j as u64) << AXIS_BITS) | k as u64
+}
+
+/// The three cell indices of a key made by [`pack`].
+#[inline]
+pub fn unpack(key: u64) -> (i64, i64, i64) {
+    let m = AXIS_MAX as u64;
+    ((key >> (2 * AXIS_BITS) & m) as i64, (key >> AXIS_BITS & m) as i64, (key & m) as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use super::*;
+
+    #[test]
+    fn packed_keys_are_distinct_and_hash_apart() {
+        let mut map: HashMap<u64, (i64, i64, i64), CellHashBuilder> = HashMap::default();
+        for i in [0, 1, 2, AXIS_MAX] {
+            for j in [0, 1, 2, AXIS_MAX] {
+                for k in [0, 1, 2, AXIS_MAX] {
+                    assert!(map.insert(pack(i, j, k), (i, j, k)).is_none());
+                }
+            }
+        }
+        assert_eq!(map.len(), 64);
+        assert_eq!(map[&pack(AXIS_MAX, 0, 1)], (AXIS_MAX, 0, 1));
+        assert!(map.iter().all(|(k, v)| unpack(*k) == *v));
+        let h = |k: u64| {
+            let mut s = CellHasher::default();
+            s.write_u64(k);
+            s.finish()
+        };
+        // Neighbouring cells land far apart in both the low and the high bits.
+        assert_ne!(h(pack(0, 0, 1)) & 0xff, h(pack(0, 0, 2)) & 0xff);
+        assert_ne!(h(pack(0, 0, 1)) >> 57, h(pack(0, 1, 1)) >> 57);
+    }
+}
