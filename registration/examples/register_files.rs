@@ -4,8 +4,8 @@
 //!
 //! `cargo run --release -p sitetwin-registration --example register_files -- SOURCE TARGET GT.txt [VOXEL]`
 //!
-//! The prior is 10° / 10 m (the synthetic site's GPS-level start); `SITETWIN_FINE=points` selects
-//! the k-d tree fine registration instead of the plane map.
+//! The prior is 10° / 10 m (the synthetic site's GPS-level start); `SITETWIN_FINE=points` or
+//! `SITETWIN_FINE=map:CELL` overrides the automatic choice of fine target.
 
 use std::path::Path;
 use std::time::Instant;
@@ -31,8 +31,10 @@ fn main() {
     if let Some(v) = args.get(4) {
         settings = settings.with_voxel(VoxelSize::Fixed(v.parse().unwrap_or_else(|_| fail("VOXEL must be a number"))));
     }
-    if std::env::var("SITETWIN_FINE").is_ok_and(|v| v == "points") {
-        settings.fine = FineTarget::Points;
+    match std::env::var("SITETWIN_FINE").as_deref() {
+        Ok("points") => settings.fine = FineTarget::Points,
+        Ok(v) if v.starts_with("map:") => settings.fine = FineTarget::PlaneMap(v[4..].parse().unwrap_or_else(|_| fail("map:CELL needs a number"))),
+        _ => {}
     }
     let t1 = Instant::now();
     let r = align(&source.points, &target.points, &settings, &mut |_, _| {}).unwrap_or_else(|e| fail(&e.to_string()));

@@ -1,12 +1,14 @@
 //! The ICP stage of the pipeline: what fine registration aligns the source to, and its schedule.
 //!
-//! Two targets, both used with **every source point** in the final stage:
-//! - [`FineTarget::Points`] — the target's own points through a k-d tree, each with a PCA normal
-//!   (≤ 20 neighbours within 2 voxels). The coarse stages move the downsampled source against the
-//!   same full target; the last schedule distance (½ voxel) moves every source point.
+//! The coarse stages always move the downsampled source against the full target's points (k-d
+//! tree), each with a PCA normal (≤ 20 neighbours within 2 voxels) computed on first use: only the
+//! target points near the source ever get one. Two fine targets, both used with **every source
+//! point**:
+//! - [`FineTarget::Points`] — the same target points; the last schedule distance (½ voxel) moves
+//!   every source point.
 //! - [`FineTarget::PlaneMap`] — a fine voxel map of local planes ([`PlaneMap`], cells ≤ 0.1 m,
-//!   VGICP-style). The coarse schedule (4 → ½ voxel) runs on the two downsampled clouds (the
-//!   target's voxel normals, no full-cloud normals at all), then the map stages at 3 and 1.5 cells
+//!   VGICP-style). The whole schedule (4 → ½ voxel) runs on the downsampled source, then the map
+//!   stages at 3 and 1.5 cells
 //!   (0.3 and 0.15 m at 0.1 m cells) move every source point against the map's planes. The last
 //!   distance is what sets the accuracy: at ½ voxel (0.6 m on a 1.25 m voxel) a TLS point on a
 //!   surface the UAV did not see still pulls towards whatever surface lies within 0.6 m, which left
@@ -16,11 +18,11 @@
 //! [`PLANE_MAP_MIN_POINTS`] points, where per-point normals cost minutes and the points are dense
 //! enough for 0.1 m cells to hold planes, and the target's points below that.
 
-use nalgebra::{Matrix4, Point3, Vector3};
+use nalgebra::{Matrix4, Point3};
 
 use crate::error::Result;
-use crate::icp::{icp, icp_to, IcpMethod, IcpParams, IcpResult};
-use crate::normals::{estimate_normals, NormalParams, Orientation};
+use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, PointTarget, TargetNormals};
+use crate::normals::{LazyNormals, NormalParams, Orientation};
 use crate::search::{KdTree, PlaneMap};
 
 /// What fine registration aligns the source to (see the module docs).
@@ -65,67 +67,45 @@ pub struct Clouds<'a> {
     pub dst: &'a [Point3<f64>],
     /// Their k-d tree.
     pub dst_tree: &'a KdTree,
-    /// The downsampled target.
-    pub dst_down: &'a [Point3<f64>],
-    /// Its k-d tree.
-    pub dst_down_tree: &'a KdTree,
 }
 
-/// A fine target built and ready for [`Prepared::run`].
-pub enum Prepared {
-    /// Normals of every target point (point-to-plane), or none (point-to-point).
-    Points(Option<Vec<Vector3<f64>>>),
-    /// The plane map, with the normals of the downsampled target for the coarse stages.
-    Map {
-        /// The map.
-        map: PlaneMap,
-        /// Normals of the downsampled target.
-        down_normals: Vec<Vector3<f64>>,
-    },
-}
-
-/// Builds the fine target: per-point normals within `normal_radius` (≤ 20 neighbours) or the
-/// plane map with cells of `cell`.
-pub fn prepare(clouds: &Clouds<'_>, cell: Option<f64>, method: IcpMethod, normal_radius: f64) -> Result<Prepared> {
-    // The sign of a normal does not matter to point-to-plane ICP: leave it as PCA gives it.
-    let params = |max_nn| NormalParams { radius: normal_radius, max_nn, orientation: Orientation::None };
-    Ok(match (cell, method) {
-        (_, IcpMethod::PointToPoint) => Prepared::Points(None),
-        // 20 neighbours (not 30) on the full target: the cloud is denser than the downsampled one.
-        (None, IcpMethod::PointToPlane) => Prepared::Points(Some(estimate_normals(clouds.dst, clouds.dst_tree, &params(20)))),
-        (Some(cell), IcpMethod::PointToPlane) => Prepared::Map {
-            map: PlaneMap::new(clouds.dst, cell)?,
-            down_normals: estimate_normals(clouds.dst_down, clouds.dst_down_tree, &params(30)),
-        },
-    })
+/// Normals of the target's points for [`PointTarget`]: within `normal_radius`, at most 20
+/// neighbours (the full cloud is denser than the downsampled one, where 30 are used), computed on
+/// first use, their sign as PCA gives it (point-to-plane ICP does not care).
+pub fn lazy_normals<'a>(clouds: &Clouds<'a>, normal_radius: f64) -> LazyNormals<'a> {
+    LazyNormals::new(clouds.dst, clouds.dst_tree, NormalParams { radius: normal_radius, max_nn: 20, orientation: Orientation::None })
 }
 
 /// Map-stage distances in cells (see the module docs).
 pub const MAP_DISTANCES_CELLS: [f64; 2] = [3.0, 1.5];
 
-impl Prepared {
-    /// Runs the schedule from `init`: `params.distances` coarse to fine (metres), as the module
-    /// docs describe for each target.
-    pub fn run(&self, clouds: &Clouds<'_>, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
-        let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
-        let (first, last) = match self {
-            Prepared::Points(normals) => {
-                let (coarse, fine) = params.distances.split_at(params.distances.len() - 1);
-                let first = match coarse.is_empty() {
-                    true => None,
-                    false => Some(icp(clouds.src_down, clouds.dst, clouds.dst_tree, normals.as_deref(), init, &with(coarse))?),
-                };
-                let t = first.as_ref().map_or(*init, |r| r.transform);
-                (first, icp(clouds.src, clouds.dst, clouds.dst_tree, normals.as_deref(), &t, &with(fine))?)
-            }
-            Prepared::Map { map, down_normals } => {
-                let coarse = icp(clouds.src_down, clouds.dst_down, clouds.dst_down_tree, Some(down_normals), init, params)?;
-                let fine: Vec<f64> = MAP_DISTANCES_CELLS.iter().map(|c| c * map.cell()).collect();
-                let last = icp_to(clouds.src, map, &coarse.transform, &with(&fine))?;
-                (Some(coarse), last)
-            }
-        };
-        let stages = first.into_iter().flat_map(|r| r.stages).chain(last.stages.iter().copied()).collect();
-        Ok(IcpResult { stages, ..last })
-    }
+/// Runs the schedule from `init`: `params.distances` coarse to fine (metres), as the module docs
+/// describe for each target. `normals` are those of the target's points ([`lazy_normals`]; unused
+/// by point-to-point), `map` the plane map when the fine target is one.
+pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap>, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
+    let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
+    let normals = match params.method {
+        IcpMethod::PointToPlane => TargetNormals::Lazy(normals),
+        IcpMethod::PointToPoint => TargetNormals::None,
+    };
+    let points = PointTarget { points: clouds.dst, tree: clouds.dst_tree, normals };
+    let (coarse, last) = match map {
+        None => {
+            let (coarse, fine) = params.distances.split_at(params.distances.len() - 1);
+            let first = match coarse.is_empty() {
+                true => None,
+                false => Some(icp_to(clouds.src_down, &points, init, &with(coarse))?),
+            };
+            let t = first.as_ref().map_or(*init, |r| r.transform);
+            (first, icp_to(clouds.src, &points, &t, &with(fine))?)
+        }
+        Some(map) => {
+            let coarse = icp_to(clouds.src_down, &points, init, params)?;
+            let fine: Vec<f64> = MAP_DISTANCES_CELLS.iter().map(|c| c * map.cell()).collect();
+            let last = icp_to(clouds.src, map, &coarse.transform, &with(&fine))?;
+            (Some(coarse), last)
+        }
+    };
+    let stages = coarse.into_iter().flat_map(|r| r.stages).chain(last.stages.iter().copied()).collect();
+    Ok(IcpResult { stages, ..last })
 }

@@ -21,6 +21,7 @@ use rayon::prelude::*;
 use crate::error::{RegistrationError, Result};
 use crate::estimation::{weighted_rigid, PlaneSystem};
 use crate::pose::{rotation_angle, transform_point};
+use crate::normals::LazyNormals;
 use crate::robust_kernel::RobustKernel;
 use crate::search::{KdTree, PlaneMap};
 
@@ -143,26 +144,45 @@ pub struct Correspondence {
     pub dist_sq: f64,
 }
 
-/// The target's own points: nearest neighbour by k-d tree, per-point normals when given.
+/// The target's own points: nearest neighbour by k-d tree, with their normals.
 pub struct PointTarget<'a> {
     /// The target points the tree was built over.
     pub points: &'a [Point3<f64>],
     /// Their k-d tree.
     pub tree: &'a KdTree,
-    /// One normal per point (point-to-plane), or none (point-to-point only).
-    pub normals: Option<&'a [Vector3<f64>]>,
+    /// Their normals.
+    pub normals: TargetNormals<'a>,
+}
+
+/// Where a [`PointTarget`]'s normals come from.
+#[derive(Clone, Copy)]
+pub enum TargetNormals<'a> {
+    /// None: point-to-point only.
+    None,
+    /// One per point, computed beforehand.
+    Given(&'a [Vector3<f64>]),
+    /// Computed on first use ([`LazyNormals`]).
+    Lazy(&'a LazyNormals<'a>),
 }
 
 impl IcpTarget for PointTarget<'_> {
     #[inline]
     fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence> {
         let n = self.tree.nearest_within(q, max_distance)?;
-        let normal = self.normals.map_or_else(Vector3::zeros, |nrm| nrm[n.index]);
+        let normal = match self.normals {
+            TargetNormals::None => Vector3::zeros(),
+            TargetNormals::Given(nrm) => nrm[n.index],
+            TargetNormals::Lazy(lazy) => lazy.get(n.index),
+        };
         Some(Correspondence { point: self.points[n.index], normal, dist_sq: n.dist_sq })
     }
 
     fn has_normals(&self) -> bool {
-        self.normals.is_some_and(|n| n.len() == self.points.len())
+        match self.normals {
+            TargetNormals::None => false,
+            TargetNormals::Given(n) => n.len() == self.points.len(),
+            TargetNormals::Lazy(n) => n.len() == self.points.len(),
+        }
     }
 }
 
@@ -194,7 +214,8 @@ pub fn icp(
     if params.method == IcpMethod::PointToPlane && !dst_normals.is_some_and(|n| n.len() == dst.len()) {
         return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
     }
-    icp_to(src, &PointTarget { points: dst, tree: dst_tree, normals: dst_normals }, init, params)
+    let normals = dst_normals.map_or(TargetNormals::None, TargetNormals::Given);
+    icp_to(src, &PointTarget { points: dst, tree: dst_tree, normals }, init, params)
 }
 
 /// Runs ICP from `init` against any [`IcpTarget`]. Point-to-point uses the correspondences'

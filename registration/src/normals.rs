@@ -11,6 +11,8 @@
 //! drone clouds (ground normals up), and for a scan whose sensor sits near the middle of its cloud
 //! (walls face the sensor). Open3D leaves signs as its eigen-solver returns them.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
@@ -47,26 +49,73 @@ impl Default for NormalParams {
 /// Unit normals of `points` (zero where a point has under three neighbours), using `tree` built over
 /// the same `points`.
 pub fn estimate_normals(points: &[Point3<f64>], tree: &KdTree, params: &NormalParams) -> Vec<Vector3<f64>> {
-    let viewpoint = match params.orientation {
+    let viewpoint = viewpoint(points, params);
+    points.par_iter().map(|p| normal_at(points, tree, params, viewpoint, p)).collect()
+}
+
+/// Normals computed on first use, each exactly as [`estimate_normals`] computes it.
+///
+/// Fine registration against a large target (a UAV cloud of the whole site, a TLS station seeing
+/// a corner of it) only ever asks for the normals of target points near the source; computing all
+/// of them up front cost 98.7 s on the paper-scale site's 10.8 M points. Safe to share across
+/// threads: a normal two threads ask for at once is computed once.
+pub struct LazyNormals<'a> {
+    points: &'a [Point3<f64>],
+    tree: &'a KdTree,
+    params: NormalParams,
+    viewpoint: Option<Point3<f64>>,
+    cache: Vec<OnceLock<Vector3<f64>>>,
+}
+
+impl<'a> LazyNormals<'a> {
+    /// Normals of `points` (searched through `tree`, built over the same points), none computed yet.
+    pub fn new(points: &'a [Point3<f64>], tree: &'a KdTree, params: NormalParams) -> Self {
+        let viewpoint = viewpoint(points, &params);
+        LazyNormals { points, tree, params, viewpoint, cache: (0..points.len()).map(|_| OnceLock::new()).collect() }
+    }
+
+    /// The normal of point `i` (zero when it has under three neighbours).
+    #[inline]
+    pub fn get(&self, i: usize) -> Vector3<f64> {
+        *self.cache[i].get_or_init(|| normal_at(self.points, self.tree, &self.params, self.viewpoint, &self.points[i]))
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// How many normals have been computed so far.
+    pub fn computed(&self) -> usize {
+        self.cache.iter().filter(|c| c.get().is_some()).count()
+    }
+}
+
+fn viewpoint(points: &[Point3<f64>], params: &NormalParams) -> Option<Point3<f64>> {
+    match params.orientation {
         Orientation::AboveCentroid => Some(above_centroid(points)),
         Orientation::Viewpoint(v) => Some(v),
         Orientation::None => None,
-    };
-    points
-        .par_iter()
-        .map(|p| {
-            let nb = tree.knn_within(p, params.max_nn.max(3), params.radius);
-            if nb.len() < 3 {
-                return Vector3::zeros();
-            }
-            let n = pca_normal(nb.iter().map(|n| &points[n.index]));
-            match (n, viewpoint) {
-                (Some(n), Some(v)) if n.dot(&(v - p)) < 0.0 => -n,
-                (Some(n), _) => n,
-                (None, _) => Vector3::zeros(),
-            }
-        })
-        .collect()
+    }
+}
+
+#[inline]
+fn normal_at(points: &[Point3<f64>], tree: &KdTree, params: &NormalParams, viewpoint: Option<Point3<f64>>, p: &Point3<f64>) -> Vector3<f64> {
+    let nb = tree.knn_within(p, params.max_nn.max(3), params.radius);
+    if nb.len() < 3 {
+        return Vector3::zeros();
+    }
+    let n = pca_normal(nb.iter().map(|n| &points[n.index]));
+    match (n, viewpoint) {
+        (Some(n), Some(v)) if n.dot(&(v - p)) < 0.0 => -n,
+        (Some(n), _) => n,
+        (None, _) => Vector3::zeros(),
+    }
 }
 
 /// The viewpoint of [`Orientation::AboveCentroid`].
@@ -187,6 +236,10 @@ mod tests {
         }
         let down = NormalParams { orientation: Orientation::Viewpoint(Point3::new(0.0, 0.0, -100.0)), ..params };
         assert!(estimate_normals(&pts, &tree, &down).iter().all(|n| (n + expect).norm() < 1e-9));
+        let lazy = LazyNormals::new(&pts, &tree, down);
+        assert_eq!(lazy.computed(), 0);
+        assert_eq!(lazy.get(17), estimate_normals(&pts, &tree, &down)[17]);
+        assert_eq!(lazy.computed(), 1);
     }
 
     #[test]

@@ -29,14 +29,14 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::fine::{prepare, Clouds, FineTarget};
+use crate::fine::{lazy_normals, run as run_icp, Clouds, FineTarget};
 use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
 use crate::ransac::{ransac, PriorCheck, RansacParams};
 use crate::robust_kernel::RobustKernel;
-use crate::search::KdTree;
+use crate::search::{KdTree, PlaneMap};
 use crate::voxel::voxel_downsample;
 
 /// The voxel size: fixed, or chosen from the clouds.
@@ -440,9 +440,12 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
 
     progress("icp", 0.6);
     let dst_tree = KdTree::new(&dst);
-    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree, dst_down: &dst_down, dst_down_tree: &dst_down_tree };
-    let cell = settings.fine.map_cell(dst.len(), voxel, settings.icp_method);
-    let fine = prepare(&clouds, cell, settings.icp_method, settings.normal_radius_voxels * voxel)?;
+    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree };
+    let normals = lazy_normals(&clouds, settings.normal_radius_voxels * voxel);
+    let map = match settings.fine.map_cell(dst.len(), voxel, settings.icp_method) {
+        Some(cell) => Some(PlaneMap::new(&dst, cell)?),
+        None => None,
+    };
     lap("icp_normals", [0, dst.len()], &mut stages);
     let params = IcpParams {
         method: settings.icp_method,
@@ -452,7 +455,7 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         criteria: settings.icp_criteria,
     };
     let score = |r: &IcpResult| r.stages.last().map_or(0.0, |s| s.fitness);
-    let run = |t: &Matrix4<f64>| fine.run(&clouds, t, &params);
+    let run = |t: &Matrix4<f64>| run_icp(&clouds, &normals, map.as_ref(), t, &params);
     let mut kept: (IcpResult, &'static str) = match global_t {
         Some(t) => (run(&t)?, "global"),
         None => (run(&Matrix4::identity())?, "init"),

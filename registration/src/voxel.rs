@@ -5,9 +5,8 @@
 //! the output point is the arithmetic mean of the voxel's points. Unlike Open3D, whose output order
 //! follows a hash map, ours is sorted by voxel index (x, then y, then z), so runs are reproducible.
 
-use std::collections::HashMap;
-
 use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
 
 use crate::error::{RegistrationError, Result};
 
@@ -38,20 +37,39 @@ pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3
             "voxel {voxel} m is too small for a cloud {extent:.1} m across"
         )));
     }
-    let anchor = min - Vector3::repeat(voxel * 0.5);
-    let mut cells: HashMap<[i64; 3], (Vector3<f64>, u32)> = HashMap::with_capacity(points.len() / 4 + 1);
-    for p in points {
-        let r = (p.coords - anchor) / voxel;
-        let key = [r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64];
-        let e = cells.entry(key).or_insert((Vector3::zeros(), 0));
-        // Accumulate relative to the anchor: keeps UTM-sized coordinates exact in the sum.
-        e.0 += p.coords - anchor;
-        e.1 += 1;
+    if u32::try_from(points.len()).is_err() {
+        return Err(RegistrationError::InvalidInput(format!("{} points are more than one downsampling pass takes (2^32)", points.len())));
     }
-    let mut out: Vec<([i64; 3], Point3<f64>)> =
-        cells.into_iter().map(|(k, (s, n))| (k, Point3::from(anchor + s / n as f64))).collect();
-    out.sort_unstable_by_key(|(k, _)| *k);
-    Ok(out.into_iter().map(|(_, p)| p).collect())
+    let anchor = min - Vector3::repeat(voxel * 0.5);
+    // Cells are found by one parallel sort of (cell key, point index) instead of a hash map: the
+    // sort runs on every core, and sorting by index within a cell keeps the input order of each
+    // cell's sum, so the centroids do not depend on the thread count. Indices are below 2^41
+    // (extent / voxel ≤ 1e12), so three fit a u128 key whose order is (x, then y, then z).
+    let key_of = |p: &Point3<f64>| {
+        let r = (p.coords - anchor) / voxel;
+        ((r.x.floor() as u128) << 84) | ((r.y.floor() as u128) << 42) | r.z.floor() as u128
+    };
+    let mut keyed: Vec<(u128, u32)> = points.par_iter().enumerate().map(|(i, p)| (key_of(p), i as u32)).collect();
+    keyed.par_sort_unstable();
+    let mut runs = Vec::new();
+    let mut start = 0;
+    for i in 1..=keyed.len() {
+        if i == keyed.len() || keyed[i].0 != keyed[start].0 {
+            runs.push((start, i));
+            start = i;
+        }
+    }
+    Ok(runs
+        .par_iter()
+        .map(|&(a, b)| {
+            // Accumulate relative to the anchor: keeps UTM-sized coordinates exact in the sum.
+            let mut sum = Vector3::zeros();
+            for e in &keyed[a..b] {
+                sum += points[e.1 as usize].coords - anchor;
+            }
+            Point3::from(anchor + sum / (b - a) as f64)
+        })
+        .collect())
 }
 
 #[cfg(test)]

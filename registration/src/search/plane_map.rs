@@ -73,10 +73,13 @@ impl PlaneMap {
     /// Builds the map of `points` with cells of edge `cell` metres.
     ///
     /// Errors on a cell that is not a positive finite number, or so small that the cloud spans more
-    /// than 2²¹ − 8 cells along an axis. An empty cloud gives an empty map.
+    /// than 2²¹ − 8 cells along an axis, and on clouds of 2³² points or more. An empty cloud gives an empty map.
     pub fn new(points: &[Point3<f64>], cell: f64) -> Result<Self> {
         if !(cell.is_finite() && cell > 0.0) {
             return Err(RegistrationError::InvalidParameter(format!("plane-map cell must be a positive number, got {cell}")));
+        }
+        if u32::try_from(points.len()).is_err() {
+            return Err(RegistrationError::InvalidInput(format!("{} points are more than one plane map takes (2^32)", points.len())));
         }
         let Some(first) = points.first() else {
             return Ok(PlaneMap { cell, anchor: Vector3::zeros(), index: HashMap::default(), planes: Vec::new() });
