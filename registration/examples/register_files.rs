@@ -12,8 +12,10 @@ use std::time::Instant;
 
 use sitetwin_registration::fine::FineTarget;
 use sitetwin_registration::io::read_file;
+use sitetwin_registration::metrics::evaluate_thresholds;
 use sitetwin_registration::pipeline::{align, centroid, Settings, VoxelSize};
-use sitetwin_registration::pose::{parse_matrix4, pose_error, transform_point, Prior};
+use sitetwin_registration::pose::{orthonormalise, parse_matrix4, pose_error, transform_point, Prior};
+use sitetwin_registration::search::KdTree;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -40,7 +42,16 @@ fn main() {
     let r = align(&source.points, &target.points, &settings, &mut |_, _| {}).unwrap_or_else(|e| fail(&e.to_string()));
     let secs = t1.elapsed().as_secs_f64();
     let c = centroid(&source.points);
-    let (angle, dist) = pose_error(&gt, &r.transform, &c);
+    // A ground truth between two UTM files may carry the grid's scale factor (0.99985 on the
+    // synthetic paper site), which no rigid answer has and which the trace-based angle reads as a
+    // rotation of ~1.2°: the angle is measured against the truth's nearest rotation.
+    let scale = gt.fixed_view::<3, 3>(0, 0).determinant().cbrt();
+    // The centroid's displacement is measured with the truth as given (orthonormalising it about
+    // the UTM origin would move the centroid by hundreds of metres).
+    let (angle, _) = pose_error(&orthonormalise(&gt), &r.transform, &c);
+    let (raw_angle, dist) = pose_error(&gt, &r.transform, &c);
+    println!("truth's scale {scale:.6}; rotation against the unscaled truth {raw_angle:.4}°");
+    println!("transform {:?}", r.transform.row_iter().map(|row| row.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>());
     let off = transform_point(&r.transform, &c) - transform_point(&gt, &c);
     println!(
         "voxel {:.3} m  {:?}  start {}  rotation {angle:.5}°  centroid {:.4} m (E {:+.4} N {:+.4} U {:+.4})  {secs:.1} s after loading",
@@ -54,6 +65,17 @@ fn main() {
     }
     for e in &r.evaluations {
         println!("  at {:.3} m: fitness {:.4} rmse {:.4}", e.threshold, e.fitness, e.inlier_rmse);
+    }
+    // The same measure at the ground truth: an answer that fits the data better than the truth
+    // does says more about the data (or the truth) than about the registration.
+    if std::env::var("SITETWIN_AT_GT").is_ok() {
+        let tree = KdTree::new(&target.points);
+        let th = [0.05, 0.1, 0.25, r.voxel];
+        for (label, t) in [("truth", gt), ("answer", r.transform)] {
+            let e = evaluate_thresholds(&source.points, &tree, &t, &th);
+            let cells: Vec<String> = e.iter().map(|e| format!("{:.3} m: {:.4} / {:.4}", e.threshold, e.fitness, e.inlier_rmse)).collect();
+            println!("  {label:<6} fitness / rmse at {}", cells.join(", "));
+        }
     }
 }
 

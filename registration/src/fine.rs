@@ -3,25 +3,28 @@
 //! The coarse stages always move the downsampled source against the full target's points (k-d
 //! tree), each with a PCA normal (≤ 20 neighbours within 2 voxels) computed on first use: only the
 //! target points near the source ever get one. Two fine targets, both used with **every source
-//! point**:
+//! point** in the last stage:
 //! - [`FineTarget::Points`] — the same target points; the last schedule distance (½ voxel) moves
 //!   every source point.
 //! - [`FineTarget::PlaneMap`] — a fine voxel map of local planes ([`PlaneMap`], cells ≤ 0.1 m,
-//!   VGICP-style). The whole schedule (4 → ½ voxel) runs on the downsampled source, then the map
-//!   stages at 3 and 1.5 cells
-//!   (0.3 and 0.15 m at 0.1 m cells) move every source point against the map's planes. The last
-//!   distance is what sets the accuracy: at ½ voxel (0.6 m on a 1.25 m voxel) a TLS point on a
-//!   surface the UAV did not see still pulls towards whatever surface lies within 0.6 m, which left
-//!   the paper-scale site 5.9 cm off; at 0.15 m only the surface itself does.
+//!   VGICP-style), backed by the target's points where a cell has no plane
+//!   ([`MapWithPoints`]: a photogrammetric wall is too sparse for 0.3 m blocks, and without
+//!   walls nothing holds the heading). The schedule down to 1 voxel runs on the downsampled source,
+//!   ½ voxel, 3 cells and 1.5 cells on every k-th source point (at most [`MID_SAMPLE_POINTS`]),
+//!   and the last stage, 1.5 cells again (0.15 m at 0.1 m cells), on every source point. The last distance is what
+//!   sets the accuracy: at ½ voxel (0.6 m on a 1.25 m voxel) a TLS point on a surface the UAV did
+//!   not see still pulls towards whatever lies within 0.6 m, which left the paper-scale site
+//!   5.9 cm off; at 0.15 m only the surface itself does, and the map's planes average the UAV's
+//!   3 cm noise over each block.
 //!
 //! [`FineTarget::Auto`] (the default) uses the map for targets of at least
-//! [`PLANE_MAP_MIN_POINTS`] points, where per-point normals cost minutes and the points are dense
-//! enough for 0.1 m cells to hold planes, and the target's points below that.
+//! [`PLANE_MAP_MIN_POINTS`] points, where per-point normals of the whole cloud cost minutes and
+//! the points are dense enough for 0.1 m cells to hold planes, and the target's points below that.
 
 use nalgebra::{Matrix4, Point3};
 
-use crate::error::Result;
-use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, PointTarget, TargetNormals};
+use crate::error::{RegistrationError, Result};
+use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, MapWithPoints, PointTarget, TargetNormals};
 use crate::normals::{LazyNormals, NormalParams, Orientation};
 use crate::search::{KdTree, PlaneMap};
 
@@ -79,10 +82,23 @@ pub fn lazy_normals<'a>(clouds: &Clouds<'a>, normal_radius: f64) -> LazyNormals<
 /// Map-stage distances in cells (see the module docs).
 pub const MAP_DISTANCES_CELLS: [f64; 2] = [3.0, 1.5];
 
+/// Most source points the intermediate stages of the plane-map schedule move (every k-th point).
+pub const MID_SAMPLE_POINTS: usize = 1_000_000;
+
+/// Every k-th point, k chosen so that at most `most` remain: for a scan stored in scan order, a
+/// uniform thinning of its raster.
+fn stride_sample(points: &[Point3<f64>], most: usize) -> Vec<Point3<f64>> {
+    let k = points.len().div_ceil(most.max(1)).max(1);
+    points.iter().step_by(k).copied().collect()
+}
+
 /// Runs the schedule from `init`: `params.distances` coarse to fine (metres), as the module docs
 /// describe for each target. `normals` are those of the target's points ([`lazy_normals`]; unused
 /// by point-to-point), `map` the plane map when the fine target is one.
 pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap>, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
+    if params.distances.is_empty() {
+        return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
+    }
     let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
     let normals = match params.method {
         IcpMethod::PointToPlane => TargetNormals::Lazy(normals),
@@ -100,10 +116,25 @@ pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap
             (first, icp_to(clouds.src, &points, &t, &with(fine))?)
         }
         Some(map) => {
-            let coarse = icp_to(clouds.src_down, &points, init, params)?;
+            let (coarse, mid) = params.distances.split_at(params.distances.len() - 1);
+            let sample = stride_sample(clouds.src, MID_SAMPLE_POINTS);
+            let mut t = *init;
+            let mut stages = Vec::new();
+            if !coarse.is_empty() {
+                let r = icp_to(clouds.src_down, &points, &t, &with(coarse))?;
+                stages.extend(r.stages);
+                t = r.transform;
+            }
+            let r = icp_to(&sample, &points, &t, &with(mid))?;
+            stages.extend(r.stages);
+            // The map stages converge on the sample first, so the last stage, on every source
+            // point, starts settled and takes a few iterations instead of tens.
             let fine: Vec<f64> = MAP_DISTANCES_CELLS.iter().map(|c| c * map.cell()).collect();
-            let last = icp_to(clouds.src, map, &coarse.transform, &with(&fine))?;
-            (Some(coarse), last)
+            let target = MapWithPoints { map, points: &points };
+            let r = icp_to(&sample, &target, &r.transform, &with(&fine))?;
+            stages.extend(r.stages);
+            let last = icp_to(clouds.src, &target, &r.transform, &with(&fine[fine.len() - 1..]))?;
+            (Some(IcpResult { stages, ..r }), last)
         }
     };
     let stages = coarse.into_iter().flat_map(|r| r.stages).chain(last.stages.iter().copied()).collect();

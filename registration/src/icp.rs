@@ -123,7 +123,8 @@ impl IcpResult {
 
 /// What ICP aligns a source to: for a moved source point, the target point and normal it
 /// corresponds to within a distance. [`PointTarget`] (the target's own points through a k-d tree)
-/// and [`PlaneMap`] (a fine voxel map of local planes) implement it.
+/// and [`MapWithPoints`] (a fine voxel map of local planes, the points where it has none)
+/// implement it.
 pub trait IcpTarget: Sync {
     /// The correspondence of `q`, if one lies within `max_distance`.
     fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence>;
@@ -139,8 +140,8 @@ pub struct Correspondence {
     pub point: Point3<f64>,
     /// Its unit normal, or zero.
     pub normal: Vector3<f64>,
-    /// Squared distance from the query: to the point for [`PointTarget`], to the plane for
-    /// [`PlaneMap`].
+    /// Squared distance from the query: to the point for [`PointTarget`], to the plane for a
+    /// [`PlaneMap`] plane.
     pub dist_sq: f64,
 }
 
@@ -186,15 +187,30 @@ impl IcpTarget for PointTarget<'_> {
     }
 }
 
-impl IcpTarget for PlaneMap {
+/// A plane map backed by the target's points: the plane of the query's cell where it has one
+/// (noise averaged over its block), the nearest target point with its normal elsewhere (sparse
+/// surfaces, cells without a plane).
+pub struct MapWithPoints<'a> {
+    /// The map.
+    pub map: &'a PlaneMap,
+    /// The target's points, asked where the map has no plane.
+    pub points: &'a PointTarget<'a>,
+}
+
+impl IcpTarget for MapWithPoints<'_> {
     #[inline]
     fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence> {
-        let m = self.nearest_plane(q, max_distance)?;
-        Some(Correspondence { point: m.plane.point, normal: m.plane.normal, dist_sq: m.dist_sq })
+        match self.map.plane_of(q) {
+            Some(m) if m.dist_sq <= max_distance * max_distance => {
+                Some(Correspondence { point: m.plane.point, normal: m.plane.normal, dist_sq: m.dist_sq })
+            }
+            Some(_) => None,
+            None => self.points.correspond(q, max_distance),
+        }
     }
 
     fn has_normals(&self) -> bool {
-        true
+        self.points.has_normals()
     }
 }
 

@@ -10,10 +10,14 @@
 //! 4. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
 //! 5. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
 //! 6. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
-//! 7. **icp** — point-to-plane ICP against the full target (normals on the full target), distances
-//!    4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`]): the coarse stages move the downsampled
-//!    source, the finest stage every source point. If global registration found nothing, or
-//!    its ICP ends worse than ICP from the initial transform, the better of the two is kept.
+//! 7. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
+//!    schedule and targets in [`crate::fine`]): the coarse stages move the downsampled source against
+//!    the full target's points (normals computed as they are first needed); fine registration then
+//!    moves **every source point**, against the target's points at ½ voxel
+//!    ([`FineTarget::Points`]) or, for large targets, against a fine voxel map of local planes at
+//!    0.3 and 0.15 m ([`FineTarget::PlaneMap`], cells ≤ 0.1 m). If global registration found
+//!    nothing, or its ICP ends worse than ICP from the initial transform, the better of the two is
+//!    kept.
 //! 8. **evaluate** — fitness and inlier RMSE of the full source at each threshold
 //!    ([`crate::metrics`]), then the verdict ([`Convergence`]).
 //!
@@ -187,8 +191,10 @@ impl Convergence {
 /// Time and size of one stage.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StageReport {
-    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (target
-    /// tree and normals of the full target), `icp`, `evaluate`).
+    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (the fine
+    /// target: the full target's k-d tree, and its plane map when fine registration uses one; the
+    /// normals of target points are computed inside `icp`, as ICP first needs them), `icp`,
+    /// `evaluate`).
     pub name: &'static str,
     /// Wall-clock seconds.
     pub seconds: f64,

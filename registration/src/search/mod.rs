@@ -18,4 +18,4 @@ mod plane_map;
 
 pub use feature_knn::{feature_knn, feature_nn_both};
 pub use kdtree::{KdTree, Neighbour};
-pub use plane_map::{Plane, PlaneMap, PlaneMatch, MAX_RING, MIN_BLOCK_POINTS};
+pub use plane_map::{Plane, PlaneMap, PlaneMatch, MIN_BLOCK_POINTS};

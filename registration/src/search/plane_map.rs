@@ -14,26 +14,22 @@
 //! isotropic blob: smallest eigenvalue over a third of the mean one) or holds under
 //! [`MIN_BLOCK_POINTS`] points gets no plane.
 //!
-//! A query for a moved source point looks up the plane of the cell it falls in; when that cell is
-//! empty it takes the nearest plane centre in the surrounding rings of cells (up to
-//! [`MAX_RING`] cells out, as far as the correspondence distance reaches), so a start a few cells
-//! off still finds the surface. At convergence nearly every point hits its own cell: one hash
-//! lookup, where a k-d tree descends twenty levels.
+//! A query for a moved source point looks up the plane of the cell it falls in: one hash lookup,
+//! where a k-d tree descends twenty levels. A cell without a plane answers nothing; sparse
+//! surfaces (a photogrammetric wall holds a few points per 0.3 m block) have none, so fine
+//! registration asks the target's own points there ([`crate::fine`]).
 
 use std::collections::HashMap;
 
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::cell_hash::{pack, CellHashBuilder, AXIS_MAX};
+use super::cell_hash::{pack, unpack, CellHashBuilder, AXIS_MAX};
 use crate::error::{RegistrationError, Result};
 use crate::normals::smallest_eigenvector;
 
 /// Fewest points a 3×3×3 block needs for its plane.
 pub const MIN_BLOCK_POINTS: u32 = 6;
-
-/// Farthest ring of cells an empty-cell query searches.
-pub const MAX_RING: i64 = 3;
 
 /// A local plane: a point on it (the block mean) and its unit normal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,8 +91,8 @@ impl PlaneMap {
                 (max - min).max()
             )));
         }
-        // Four cells of margin: every neighbour a query ring can reach keeps non-negative indices.
-        let anchor = min - Vector3::repeat(4.0 * cell);
+        // Two cells of margin: every block neighbour keeps non-negative indices.
+        let anchor = min - Vector3::repeat(2.0 * cell);
         let key_of = |p: &Point3<f64>| {
             let r = (p.coords - anchor) / cell;
             pack(r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64)
@@ -158,47 +154,17 @@ impl PlaneMap {
         self.planes.iter().flatten()
     }
 
-    /// The plane `q` corresponds to, if its point-to-plane distance is at most `max_distance`: the
-    /// plane of `q`'s cell, or, when that cell has none, the nearest plane centre in the rings of
-    /// cells around it that `max_distance` reaches (at most [`MAX_RING`]).
+    /// The plane of the cell `q` falls in, if that cell has one, with `q`'s squared distance to it.
     #[inline]
-    pub fn nearest_plane(&self, q: &Point3<f64>, max_distance: f64) -> Option<PlaneMatch> {
+    pub fn plane_of(&self, q: &Point3<f64>) -> Option<PlaneMatch> {
         let r = (q.coords - self.anchor) / self.cell;
         let (i, j, k) = (r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64);
-        let in_range = |v: i64| (MAX_RING..=AXIS_MAX - MAX_RING).contains(&v);
-        if !(in_range(i) && in_range(j) && in_range(k)) {
+        if !((0..=AXIS_MAX).contains(&i) && (0..=AXIS_MAX).contains(&j) && (0..=AXIS_MAX).contains(&k)) {
             return None;
         }
-        let accept = |p: &Plane| {
-            let d = p.normal.dot(&(q - p.point));
-            (d.abs() <= max_distance).then_some(PlaneMatch { plane: *p, dist_sq: d * d })
-        };
-        if let Some(p) = self.plane_at(pack(i, j, k)) {
-            return accept(p);
-        }
-        let rings = ((max_distance / self.cell).ceil() as i64).clamp(1, MAX_RING);
-        for ring in 1..=rings {
-            let mut best: Option<(&Plane, f64)> = None;
-            for di in -ring..=ring {
-                for dj in -ring..=ring {
-                    for dk in -ring..=ring {
-                        if di.abs().max(dj.abs()).max(dk.abs()) != ring {
-                            continue;
-                        }
-                        if let Some(p) = self.plane_at(pack(i + di, j + dj, k + dk)) {
-                            let d2 = (q - p.point).norm_squared();
-                            if best.is_none_or(|b| d2 < b.1) {
-                                best = Some((p, d2));
-                            }
-                        }
-                    }
-                }
-            }
-            if let Some((p, _)) = best {
-                return accept(p);
-            }
-        }
-        None
+        let plane = *self.plane_at(pack(i, j, k))?;
+        let d = plane.normal.dot(&(q - plane.point));
+        Some(PlaneMatch { plane, dist_sq: d * d })
     }
 
     #[inline]
@@ -216,7 +182,7 @@ impl Plane {
 /// The plane of the 3×3×3 block centred on cell `key`, in anchor-relative coordinates.
 fn block_plane(key: u64, index: &HashMap<u64, u32, CellHashBuilder>, moments: &[Moments]) -> Option<Plane> {
     let centre = &moments[index[&key] as usize];
-    let (ci, cj, ck) = super::cell_hash::unpack(key);
+    let (ci, cj, ck) = unpack(key);
     let mut n = 0.0;
     let mut sum = Vector3::zeros();
     let mut cells: [Option<&Moments>; 27] = [None; 27];
@@ -288,13 +254,12 @@ mod tests {
         assert!(worst_offset < 0.015, "{worst_offset}");
         assert!(worst_angle.to_degrees() < 15.0, "{}", worst_angle.to_degrees());
         let q = Point3::new(2.0, 2.0, 0.2 * 2.0 + 0.1 * 2.0 + 5.0 + 0.02);
-        let m = map.nearest_plane(&q, 0.5).unwrap();
+        let m = map.plane_of(&q).unwrap();
         assert!((m.dist_sq.sqrt() - 0.02 * expect.z).abs() < 0.01, "{}", m.dist_sq.sqrt());
-        // Above the surface, empty cells: the ring search finds it within reach, not beyond.
-        let above = Point3::new(2.0, 2.0, 0.2 * 2.0 + 0.1 * 2.0 + 5.0 + 0.25);
-        assert!(map.nearest_plane(&above, 0.3).is_some());
-        assert!(map.nearest_plane(&above, 0.1).is_none());
-        assert!(map.nearest_plane(&Point3::new(50.0, 0.0, 0.0), 1.0).is_none());
+        // Well above the surface, or outside the map: empty cells, no plane.
+        assert!(map.plane_of(&Point3::new(2.0, 2.0, 0.2 * 2.0 + 0.1 * 2.0 + 5.0 + 0.5)).is_none());
+        assert!(map.plane_of(&Point3::new(50.0, 0.0, 0.0)).is_none());
+        assert!(map.plane_of(&Point3::new(-1e9, 0.0, 0.0)).is_none());
     }
 
     #[test]
@@ -305,7 +270,7 @@ mod tests {
         assert!(PlaneMap::new(&pts, 0.01).is_err());
         let empty = PlaneMap::new(&[], 0.1).unwrap();
         assert!(empty.is_empty());
-        assert!(empty.nearest_plane(&Point3::origin(), 1.0).is_none());
+        assert!(empty.plane_of(&Point3::origin()).is_none());
         // Too few points for any plane: a map without planes, no panic.
         let few = PlaneMap::new(&pts[..1], 0.1).unwrap();
         assert_eq!(few.len(), 1);
