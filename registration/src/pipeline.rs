@@ -131,6 +131,11 @@ impl Settings {
         self.prior = prior;
         self
     }
+    /// Sets the fine registration's target.
+    pub fn with_fine(mut self, fine: FineTarget) -> Self {
+        self.fine = fine;
+        self
+    }
     /// Sets the reported thresholds.
     pub fn with_thresholds(mut self, thresholds: Vec<f64>) -> Self {
         self.thresholds = Some(thresholds);
@@ -155,6 +160,11 @@ impl Settings {
         }
         if self.icp_distances_voxels.is_empty() || self.icp_distances_voxels.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
             return bad("ICP distances must be positive numbers");
+        }
+        if let FineTarget::PlaneMap(cell) = self.fine
+            && !(cell.is_finite() && cell > 0.0)
+        {
+            return bad("plane-map cell must be a positive number");
         }
         if !(self.ransac_confidence > 0.0 && self.ransac_confidence < 1.0) {
             return bad("RANSAC confidence must lie in (0, 1)");

@@ -142,7 +142,8 @@ mod tests {
 
     #[test]
     fn sums_moved_to_the_centroid_equal_sums_taken_there() {
-        // Three tilted planes; the same terms summed about the origin and about a far point.
+        // Three tilted planes; the same terms summed serially about the first point, and in two
+        // halves about a far point, then merged.
         let mut terms = Vec::new();
         for i in 0..10 {
             for j in 0..10 {
