@@ -10,10 +10,14 @@
 //! 4. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
 //! 5. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
 //! 6. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
-//! 7. **icp** — point-to-plane ICP against the full target (normals on the full target), distances
-//!    4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`]): the coarse stages move the downsampled
-//!    source, the finest stage every source point. If global registration found nothing, or
-//!    its ICP ends worse than ICP from the initial transform, the better of the two is kept.
+//! 7. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
+//!    schedule and targets in [`crate::fine`]): the coarse stages move the downsampled source against
+//!    the full target's points (normals computed as they are first needed); fine registration then
+//!    moves **every source point**, against the target's points at ½ voxel
+//!    ([`FineTarget::Points`]) or, for large targets, against a fine voxel map of local planes at
+//!    0.3 and 0.15 m ([`FineTarget::PlaneMap`], cells ≤ 0.1 m). If global registration found
+//!    nothing, or its ICP ends worse than ICP from the initial transform, the better of the two is
+//!    kept.
 //! 8. **evaluate** — fitness and inlier RMSE of the full source at each threshold
 //!    ([`crate::metrics`]), then the verdict ([`Convergence`]).
 //!
@@ -29,13 +33,14 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::icp::{icp, ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
+use crate::fine::{lazy_normals, run as run_icp, Clouds, FineTarget};
+use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
 use crate::ransac::{ransac, PriorCheck, RansacParams};
 use crate::robust_kernel::RobustKernel;
-use crate::search::KdTree;
+use crate::search::{KdTree, PlaneMap};
 use crate::voxel::voxel_downsample;
 
 /// The voxel size: fixed, or chosen from the clouds.
@@ -76,6 +81,8 @@ pub struct Settings {
     pub icp_distances_voxels: Vec<f64>,
     /// ICP per-stage criteria (default 1e-6, 1e-6, 30).
     pub icp_criteria: ConvergenceCriteria,
+    /// What fine registration aligns the source to (default [`FineTarget::Auto`]).
+    pub fine: FineTarget,
     /// Fitness at one voxel below which the result is not trusted (default 0.2).
     pub min_fitness: f64,
     /// Point-to-plane conditioning below which the geometry is called degenerate (default 1e-3).
@@ -100,6 +107,7 @@ impl Default for Settings {
             icp_method: IcpMethod::PointToPlane,
             icp_distances_voxels: vec![4.0, 2.0, 1.0, 0.5],
             icp_criteria: ConvergenceCriteria::default(),
+            fine: FineTarget::Auto,
             min_fitness: 0.2,
             min_conditioning: 1e-3,
             seed: 0,
@@ -121,6 +129,11 @@ impl Settings {
     /// Sets the prior.
     pub fn with_prior(mut self, prior: Prior) -> Self {
         self.prior = prior;
+        self
+    }
+    /// Sets the fine registration's target.
+    pub fn with_fine(mut self, fine: FineTarget) -> Self {
+        self.fine = fine;
         self
     }
     /// Sets the reported thresholds.
@@ -147,6 +160,11 @@ impl Settings {
         }
         if self.icp_distances_voxels.is_empty() || self.icp_distances_voxels.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
             return bad("ICP distances must be positive numbers");
+        }
+        if let FineTarget::PlaneMap(cell) = self.fine
+            && !(cell.is_finite() && cell > 0.0)
+        {
+            return bad("plane-map cell must be a positive number");
         }
         if !(self.ransac_confidence > 0.0 && self.ransac_confidence < 1.0) {
             return bad("RANSAC confidence must lie in (0, 1)");
@@ -183,8 +201,10 @@ impl Convergence {
 /// Time and size of one stage.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StageReport {
-    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (target
-    /// tree and normals of the full target), `icp`, `evaluate`).
+    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (the fine
+    /// target: the full target's k-d tree, and its plane map when fine registration uses one; the
+    /// normals of target points are computed inside `icp`, as ICP first needs them), `icp`,
+    /// `evaluate`).
     pub name: &'static str,
     /// Wall-clock seconds.
     pub seconds: f64,
@@ -436,41 +456,22 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
 
     progress("icp", 0.6);
     let dst_tree = KdTree::new(&dst);
-    let dst_normals = match settings.icp_method {
-        IcpMethod::PointToPlane => {
-            // 20 neighbours (not 30) on the full target: the cloud is denser than the downsampled one.
-            let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 20, orientation: Orientation::None };
-            Some(estimate_normals(&dst, &dst_tree, &np))
-        }
-        IcpMethod::PointToPoint => None,
+    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree };
+    let normals = lazy_normals(&clouds, settings.normal_radius_voxels * voxel);
+    let map = match settings.fine.map_cell(dst.len(), voxel, settings.icp_method) {
+        Some(cell) => Some(PlaneMap::new(&dst, cell)?),
+        None => None,
     };
     lap("icp_normals", [0, dst.len()], &mut stages);
-    let distances: Vec<f64> = settings.icp_distances_voxels.iter().map(|d| d * voxel).collect();
-    let params_for = |d: &[f64]| IcpParams {
+    let params = IcpParams {
         method: settings.icp_method,
-        distances: d.to_vec(),
+        distances: settings.icp_distances_voxels.iter().map(|d| d * voxel).collect(),
         kernel: RobustKernel::Tukey(1.0),
         kernel_ratio: 1.0,
         criteria: settings.icp_criteria,
     };
-    let (coarse_d, fine_d) = distances.split_at(distances.len() - 1);
-    let (coarse_p, fine_p) = (params_for(coarse_d), params_for(fine_d));
     let score = |r: &IcpResult| r.stages.last().map_or(0.0, |s| s.fitness);
-    // Coarse stages move the downsampled source (they only need to get close); the last, finest
-    // stage uses every source point.
-    let run = |t: &Matrix4<f64>| -> Result<IcpResult> {
-        let mut stages = Vec::new();
-        let mut t = *t;
-        if !coarse_d.is_empty() {
-            let c = icp(&src_down, &dst, &dst_tree, dst_normals.as_deref(), &t, &coarse_p)?;
-            stages.extend(c.stages);
-            t = c.transform;
-        }
-        let mut f = icp(&src, &dst, &dst_tree, dst_normals.as_deref(), &t, &fine_p)?;
-        stages.extend(f.stages);
-        f.stages = stages;
-        Ok(f)
-    };
+    let run = |t: &Matrix4<f64>| run_icp(&clouds, &normals, map.as_ref(), t, &params);
     let mut kept: (IcpResult, &'static str) = match global_t {
         Some(t) => (run(&t)?, "global"),
         None => (run(&Matrix4::identity())?, "init"),

@@ -1,0 +1,142 @@
+//! The ICP stage of the pipeline: what fine registration aligns the source to, and its schedule.
+//!
+//! The coarse stages always move the downsampled source against the full target's points (k-d
+//! tree), each with a PCA normal (≤ 20 neighbours within 2 voxels) computed on first use: only the
+//! target points near the source ever get one. Two fine targets, both used with **every source
+//! point** in the last stage:
+//! - [`FineTarget::Points`] — the same target points; the last schedule distance (½ voxel) moves
+//!   every source point.
+//! - [`FineTarget::PlaneMap`] — a fine voxel map of local planes ([`PlaneMap`], cells ≤ 0.1 m,
+//!   VGICP-style), backed by the target's points where a cell has no plane
+//!   ([`MapWithPoints`]: a photogrammetric wall is too sparse for 0.3 m blocks, and without
+//!   walls nothing holds the heading). The schedule down to 1 voxel runs on the downsampled source,
+//!   ½ voxel, 3 cells and 1.5 cells on every k-th source point (at most [`MID_SAMPLE_POINTS`]),
+//!   and the last stage, 1.5 cells again (0.15 m at 0.1 m cells), on every source point. The last distance is what
+//!   sets the accuracy: at ½ voxel (0.6 m on a 1.25 m voxel) a TLS point on a surface the UAV did
+//!   not see still pulls towards whatever lies within 0.6 m, which left the paper-scale site
+//!   5.9 cm off; at 0.15 m only the surface itself does, and the map's planes average the UAV's
+//!   3 cm noise over each block.
+//!
+//! [`FineTarget::Auto`] (the default) uses the map for targets of at least
+//! [`PLANE_MAP_MIN_POINTS`] points, where per-point normals of the whole cloud cost minutes and
+//! the points are dense enough for 0.1 m cells to hold planes, and the target's points below that.
+
+use nalgebra::{Matrix4, Point3};
+
+use crate::error::{RegistrationError, Result};
+use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, MapWithPoints, PointTarget, TargetNormals};
+use crate::normals::{LazyNormals, NormalParams, Orientation};
+use crate::search::{KdTree, PlaneMap};
+
+/// What fine registration aligns the source to (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FineTarget {
+    /// The target's points with per-point normals.
+    Points,
+    /// A plane map of the target with cells of this edge, metres.
+    PlaneMap(f64),
+    /// The plane map (cells of [`auto_cell`]) for targets of at least [`PLANE_MAP_MIN_POINTS`]
+    /// points with point-to-plane ICP, the target's points otherwise (the default).
+    Auto,
+}
+
+/// Smallest target for which [`FineTarget::Auto`] chooses the plane map.
+pub const PLANE_MAP_MIN_POINTS: usize = 2_000_000;
+
+/// The cell of [`FineTarget::Auto`]: a quarter voxel, at most 0.1 m.
+pub fn auto_cell(voxel: f64) -> f64 {
+    (voxel / 4.0).min(0.1)
+}
+
+impl FineTarget {
+    /// The plane-map cell this choice resolves to for a target of `target_points` points at
+    /// `voxel`, or `None` for the target's points.
+    pub fn map_cell(&self, target_points: usize, voxel: f64, method: IcpMethod) -> Option<f64> {
+        match (self, method) {
+            (_, IcpMethod::PointToPoint) | (FineTarget::Points, _) => None,
+            (FineTarget::PlaneMap(cell), _) => Some(*cell),
+            (FineTarget::Auto, _) => (target_points >= PLANE_MAP_MIN_POINTS).then(|| auto_cell(voxel)),
+        }
+    }
+}
+
+/// The clouds ICP runs on, in the pipeline's local frame.
+pub struct Clouds<'a> {
+    /// Every source point (with the initial transform applied).
+    pub src: &'a [Point3<f64>],
+    /// The downsampled source.
+    pub src_down: &'a [Point3<f64>],
+    /// Every target point.
+    pub dst: &'a [Point3<f64>],
+    /// Their k-d tree.
+    pub dst_tree: &'a KdTree,
+}
+
+/// Normals of the target's points for [`PointTarget`]: within `normal_radius`, at most 20
+/// neighbours (the full cloud is denser than the downsampled one, where 30 are used), computed on
+/// first use, their sign as PCA gives it (point-to-plane ICP does not care).
+pub fn lazy_normals<'a>(clouds: &Clouds<'a>, normal_radius: f64) -> LazyNormals<'a> {
+    LazyNormals::new(clouds.dst, clouds.dst_tree, NormalParams { radius: normal_radius, max_nn: 20, orientation: Orientation::None })
+}
+
+/// Map-stage distances in cells (see the module docs).
+pub const MAP_DISTANCES_CELLS: [f64; 2] = [3.0, 1.5];
+
+/// Most source points the intermediate stages of the plane-map schedule move (every k-th point).
+pub const MID_SAMPLE_POINTS: usize = 1_000_000;
+
+/// Every k-th point, k chosen so that at most `most` remain: for a scan stored in scan order, a
+/// uniform thinning of its raster.
+fn stride_sample(points: &[Point3<f64>], most: usize) -> Vec<Point3<f64>> {
+    let k = points.len().div_ceil(most.max(1)).max(1);
+    points.iter().step_by(k).copied().collect()
+}
+
+/// Runs the schedule from `init`: `params.distances` coarse to fine (metres), as the module docs
+/// describe for each target. `normals` are those of the target's points ([`lazy_normals`]; unused
+/// by point-to-point), `map` the plane map when the fine target is one.
+pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap>, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
+    if params.distances.is_empty() {
+        return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
+    }
+    let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
+    let normals = match params.method {
+        IcpMethod::PointToPlane => TargetNormals::Lazy(normals),
+        IcpMethod::PointToPoint => TargetNormals::None,
+    };
+    let points = PointTarget { points: clouds.dst, tree: clouds.dst_tree, normals };
+    let (coarse, last) = match map {
+        None => {
+            let (coarse, fine) = params.distances.split_at(params.distances.len() - 1);
+            let first = match coarse.is_empty() {
+                true => None,
+                false => Some(icp_to(clouds.src_down, &points, init, &with(coarse))?),
+            };
+            let t = first.as_ref().map_or(*init, |r| r.transform);
+            (first, icp_to(clouds.src, &points, &t, &with(fine))?)
+        }
+        Some(map) => {
+            let (coarse, mid) = params.distances.split_at(params.distances.len() - 1);
+            let sample = stride_sample(clouds.src, MID_SAMPLE_POINTS);
+            let mut t = *init;
+            let mut stages = Vec::new();
+            if !coarse.is_empty() {
+                let r = icp_to(clouds.src_down, &points, &t, &with(coarse))?;
+                stages.extend(r.stages);
+                t = r.transform;
+            }
+            let r = icp_to(&sample, &points, &t, &with(mid))?;
+            stages.extend(r.stages);
+            // The map stages converge on the sample first, so the last stage, on every source
+            // point, starts settled and takes a few iterations instead of tens.
+            let fine: Vec<f64> = MAP_DISTANCES_CELLS.iter().map(|c| c * map.cell()).collect();
+            let target = MapWithPoints { map, points: &points };
+            let r = icp_to(&sample, &target, &r.transform, &with(&fine))?;
+            stages.extend(r.stages);
+            let last = icp_to(clouds.src, &target, &r.transform, &with(&fine[fine.len() - 1..]))?;
+            (Some(IcpResult { stages, ..r }), last)
+        }
+    };
+    let stages = coarse.into_iter().flat_map(|r| r.stages).chain(last.stages.iter().copied()).collect();
+    Ok(IcpResult { stages, ..last })
+}
