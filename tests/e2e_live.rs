@@ -255,7 +255,9 @@ async fn e2e(backend: Backend) {
     assert_eq!(s, 200);
     std::fs::write(work.join("map.laz"), map).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_sitetwin"))
-        .args(["fuse", "--cameras"])
+        // Like for like: the live server keeps the poses its cameras' clicks give, while offline
+        // fusion would refine them from the shared sightings first.
+        .args(["fuse", "--no-refine-extrinsics", "--cameras"])
         .arg(work.join("cameras.json"))
         .arg("--map")
         .arg(work.join("map.laz"))
