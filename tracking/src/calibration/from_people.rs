@@ -134,6 +134,18 @@ pub fn refine_from_people(
     let lenses: Vec<Lens> = cameras.iter().map(|c| Lens::new(&c.intrinsics)).collect();
     let start: Vec<Pose> =
         cameras.iter().map(|c| Pose { rotation: c.extrinsics.rotation_matrix(), translation: c.extrinsics.translation_vector() }).collect();
+    // Views that do not project at the starting poses (behind a camera, outside its lens model) or
+    // sightings with no ground under them cannot be scored; a sighting needs two usable views.
+    let sightings: Vec<SharedSighting> = sightings
+        .iter()
+        .filter_map(|s| {
+            let z = ground(s.start[0], s.start[1])?;
+            let x = Point3::new(s.start[0], s.start[1], z);
+            let views: Vec<FootView> = s.views.iter().filter(|v| lenses[v.camera].project_camera_point(&start[v.camera].to_camera(&x)).is_some()).copied().collect();
+            (views.len() >= 2).then(|| SharedSighting { views, start: s.start })
+        })
+        .collect();
+    let sightings = &sightings[..];
     let counts: Vec<usize> = (0..cameras.len()).map(|c| sightings.iter().filter(|s| s.views.iter().any(|v| v.camera == c)).count()).collect();
     // Cameras with enough sightings and clicks move; the others are fixed anchors.
     let slot: Vec<Option<usize>> = {
@@ -156,14 +168,15 @@ pub fn refine_from_people(
             if spread.is_finite() { spread.max(options.click_std_px) } else { options.click_std_px }
         })
         .collect();
-    let mut state = State { poses: start.clone(), points: sightings.iter().map(|s| s.start).collect() };
+    let start_points: Vec<[f64; 2]> = sightings.iter().map(|s| s.start).collect();
+    let mut state = State { poses: start.clone(), points: start_points.clone() };
     let mut iterations = 0;
     if moving > 0 {
         iterations = problem.solve(&mut state);
     }
     let outcomes = (0..cameras.len())
         .map(|c| {
-            let before = (problem.click_rmse(c, &start[c]), problem.foot_rmse(c, &start, &sightings.iter().map(|s| s.start).collect::<Vec<_>>()));
+            let before = (problem.click_rmse(c, &start[c]), problem.foot_rmse(c, &start, &start_points));
             let after = (problem.click_rmse(c, &state.poses[c]), problem.foot_rmse(c, &state.poses, &state.points));
             let kept_because = if slot[c].is_none() {
                 Some(format!("{} shared sightings and {} clicks (needs {} and 4)", counts[c], cameras[c].clicks.len(), options.min_sightings))
