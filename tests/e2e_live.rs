@@ -222,7 +222,11 @@ async fn e2e(backend: Backend) {
     let stored: Vec<ObjectsLine> = steps.into_iter().map(|(t_us, objects)| ObjectsLine { t: t_us as f64 / 1e6, objects }).collect();
 
     // What the live client saw is what was stored.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    // The client may still be catching up on a loaded machine: wait (bounded) for the newest step.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while std::time::Instant::now() < deadline && seen.lock().unwrap().last().is_none_or(|l| l["seq"] != status["steps"]) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     collector.abort();
     let seen = seen.lock().unwrap().clone();
     // Frames go in faster than real time, so a busy client skips steps; it always ends on the newest.
