@@ -16,10 +16,13 @@ use std::time::Instant;
 
 use sitetwin_registration::io::read_file;
 use sitetwin_tracking::calibration::{calibrate_record, CalibrationOptions};
-use sitetwin_tracking::camera::{Camera, CamerasFile};
+use sitetwin_tracking::camera::{Camera, CameraRecord, CamerasFile};
 use sitetwin_tracking::homography::{ground_correspondences, GroundHomography};
 use sitetwin_tracking::io::jsonl;
 use sitetwin_tracking::io::objects::{FusedObject, ObjectSource, ObjectsLine};
+use sitetwin_tracking::io::FrameDetections;
+use sitetwin_tracking::multiview::frame_rate::estimate_fps;
+use sitetwin_tracking::multiview::refine::{RefineOptions, refine_extrinsics};
 use sitetwin_tracking::multiview::{Cadence, CameraFrame, CameraSetup, Method, PipelineConfig, SitePipeline, Step};
 use sitetwin_tracking::surface::{SurfaceConfig, SurfaceMap};
 
@@ -59,7 +62,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.1)]
     pub hit_threshold: f64,
     /// Keep the cameras' extrinsics as given. By default a first pass refines them from the people
-    /// two or more cameras saw at once (see `refine_cameras`), and the output comes from a second.
+    /// two or more cameras saw at once (see `refine_first`), and the output comes from a second.
     #[arg(long)]
     pub no_refine_extrinsics: bool,
 }
@@ -118,7 +121,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let fps = match args.fps {
         Some(f) if f.is_finite() && f > 0.0 => f,
         Some(f) => return Err(CliError::BadInput(format!("--fps {f} must be a positive number"))),
-        None => estimate_fps(&lines).ok_or_else(|| CliError::BadInput("cannot tell the frame rate from the timestamps; give --fps".into()))?,
+        None => estimate_fps(lines.iter().map(|(c, f)| (c.as_str(), f.frame, f.t.unwrap_or_default())))
+            .ok_or_else(|| CliError::BadInput("cannot tell the frame rate from the timestamps; give --fps".into()))?,
     };
     let mut config = PipelineConfig::new(method, fps);
     config.tracker = super::track::load_config(&args.preset, None)?;
@@ -127,7 +131,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         config.cadence = Cadence::Fixed(s);
     }
     if method == Method::Raymarch && !args.no_refine_extrinsics && setups.len() >= 2 {
-        super::refine_cameras::refine(&mut setups, &cameras.cameras, &map, &config, &lines, &index)?;
+        refine_first(&mut setups, &cameras.cameras, &map, &config, &lines, &index)?;
     }
     let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
     let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
@@ -176,29 +180,43 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     Ok(())
 }
 
-fn display(p: &Path) -> String {
-    p.display().to_string()
-}
-
-/// Median of per-camera `Δframe / Δt` over consecutive frames.
-fn estimate_fps(lines: &[(String, sitetwin_tracking::io::FrameDetections)]) -> Option<f64> {
-    let mut last: HashMap<&str, (u64, f64)> = HashMap::new();
-    let mut rates = Vec::new();
-    for (c, f) in lines {
-        let t = f.t?;
-        if let Some((frame, t0)) = last.insert(c.as_str(), (f.frame, t))
-            && f.frame > frame
-            && t > t0
-        {
-            rates.push((f.frame - frame) as f64 / (t - t0));
+/// The first pass: refines the extrinsics of `setups` from the people two or more cameras saw
+/// together ([`refine_extrinsics`]), so the output comes from a second pass with the refined
+/// cameras. Offline fusion sees the whole recording before it writes a line, so it can afford
+/// to run the pipeline twice. Prints one line per camera on stderr.
+fn refine_first(
+    setups: &mut [CameraSetup],
+    records: &[CameraRecord],
+    map: &Arc<SurfaceMap>,
+    config: &PipelineConfig,
+    lines: &[(String, FrameDetections)],
+    index: &HashMap<&str, usize>,
+) -> Result<(), CliError> {
+    let frames = lines.iter().map(|(name, f)| CameraFrame {
+        camera: index[name.as_str()],
+        frame: f.frame,
+        t: f.t.unwrap_or_default(),
+        detections: f.detections.clone(),
+        motion: f.motion,
+    });
+    let clicks: Vec<_> = records.iter().map(|r| r.correspondences.as_slice()).collect();
+    let failed = |e: sitetwin_tracking::TrackingError| CliError::Failed(format!("extrinsics refinement: {e}"));
+    let result = refine_extrinsics(setups, &clicks, map, config, frames, &RefineOptions::default()).map_err(failed)?;
+    for (setup, c) in setups.iter().zip(&result.cameras) {
+        let o = &c.outcome;
+        match &o.kept_because {
+            None => eprintln!(
+                "fuse: camera {:?} refined from {} shared sightings: moved {:.3}° / {:.3} m; clicks {:.2} → {:.2} px, feet {:.2} → {:.2} px",
+                setup.name, o.sightings, c.moved_deg, c.moved_m, o.click_rmse_px.0, o.click_rmse_px.1, o.foot_rmse_px.0, o.foot_rmse_px.1
+            ),
+            Some(why) => eprintln!("fuse: camera {:?} kept as calibrated: {why}", setup.name),
         }
     }
-    if rates.is_empty() {
-        return None;
-    }
-    rates.sort_by(f64::total_cmp);
-    let r = rates[rates.len() / 2];
-    (r.is_finite() && r > 0.0).then_some(r)
+    result.apply(setups).map_err(failed)
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
 }
 
 fn round(v: f64, q: f64) -> f64 {

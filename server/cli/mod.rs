@@ -19,7 +19,6 @@ pub mod track;
 pub mod eval_3d;
 pub mod eval_mot;
 pub mod fuse;
-mod refine_cameras;
 pub mod georef;
 pub mod register;
 pub mod registration_worker;

@@ -6,6 +6,8 @@
 //! and live (a server pushes frames as they arrive). Output is a [`Step`] per distinct input
 //! timestamp, or per tick of a fixed clock ([`Cadence`]): every object considered present then.
 
+pub mod frame_rate;
+pub mod refine;
 pub mod sightings;
 
 use std::sync::Arc;
