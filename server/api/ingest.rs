@@ -105,7 +105,9 @@ fn parse_body(body: &[u8], camera: &str) -> Result<Vec<crate::ingest::ParsedFram
 }
 
 fn ack(state: &AppState, site_id: &str, s: Submitted) -> IngestAck {
-    IngestAck { accepted: s.accepted, duplicates: s.duplicates, pipeline: state.ingest.status(site_id) }
+    // Without the camera list: it is for `GET …/pipeline`, not for every batch's answer.
+    let pipeline = state.ingest.status(site_id).map(|p| RunnerStatus { cameras: Vec::new(), ..p });
+    IngestAck { accepted: s.accepted, duplicates: s.duplicates, pipeline }
 }
 
 /// A camera's detection stream over websocket. Send text messages of one or more detection lines;

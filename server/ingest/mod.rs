@@ -22,7 +22,7 @@ use tokio::sync::mpsc;
 use crate::storage::ingest::LoggedFrame;
 use crate::twin::{Changes, FusedStep};
 pub use log::LogWriter;
-pub use runner::{IncomingFrame, RunnerConfig, RunnerHandle, RunnerStatus};
+pub use runner::{IncomingFrame, PipelineCamera, RunnerConfig, RunnerHandle, RunnerStatus};
 pub use source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
 
 /// One parsed frame of a camera, with the line it came in (what the log keeps).

@@ -47,6 +47,20 @@ impl Default for RunnerConfig {
     }
 }
 
+impl RunnerConfig {
+    /// The pipeline settings of a site whose cameras run at `fps` (also used by the extrinsics
+    /// refinement's first pass over the log, so it fuses as the live pipeline does).
+    pub fn pipeline_config(&self, fps: f64) -> PipelineConfig {
+        let mut config = PipelineConfig::new(Method::Raymarch, fps);
+        config.latency = self.reorder_window;
+        // One connection per camera keeps its frames in time order, and the log replays in time
+        // order: release at the slowest camera's watermark, the window only bounding the wait.
+        config.in_order_cameras = true;
+        config.cadence = self.fusion_step.map_or(Cadence::PerTimestamp, Cadence::Fixed);
+        config
+    }
+}
+
 /// One frame of one camera, as the ingest handlers pass it on.
 #[derive(Debug, Clone)]
 pub struct IncomingFrame {
@@ -78,6 +92,21 @@ pub struct RunnerStatus {
     pub steps: u64,
     /// Time of the newest emitted step, seconds.
     pub last_t: Option<f64>,
+    /// The cameras the running pipeline fuses, each at the revision it uses (empty until it runs,
+    /// and in ingest acknowledgements).
+    pub cameras: Vec<PipelineCamera>,
+}
+
+/// A camera in a running pipeline.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct PipelineCamera {
+    /// Its id.
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// The camera's `updated_at` (RFC 3339) whose model the pipeline uses: once it equals the
+    /// camera's own, an edit or a refinement of its pose is in force.
+    pub updated_at: String,
 }
 
 /// Handle to a running site pipeline.
@@ -319,12 +348,7 @@ impl Runner {
     }
 
     fn build_pipeline(&mut self, fps: f64) -> Option<SitePipeline> {
-        let mut config = PipelineConfig::new(Method::Raymarch, fps);
-        config.latency = self.config.reorder_window;
-        // One connection per camera keeps its frames in time order, and the log replays in time
-        // order: release at the slowest camera's watermark, the window only bounding the wait.
-        config.in_order_cameras = true;
-        config.cadence = self.config.fusion_step.map_or(Cadence::PerTimestamp, Cadence::Fixed);
+        let config = self.config.pipeline_config(fps);
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups
             .iter()
@@ -508,10 +532,20 @@ impl Runner {
     }
 
     fn publish_status(&self, state: &str, detail: Option<String>) {
+        let cameras = match self.pipeline {
+            Some(_) => self
+                .slots
+                .iter()
+                .filter(|c| !c.retired)
+                .map(|c| PipelineCamera { id: c.id.clone(), name: c.name.clone(), updated_at: crate::timestamps::rfc3339(c.revision) })
+                .collect(),
+            None => Vec::new(),
+        };
         let mut s = self.status.lock().unwrap_or_else(|e| e.into_inner());
         s.state = state.to_string();
         s.detail = detail;
         s.map_version = self.map.as_ref().map(|m| m.version);
+        s.cameras = cameras;
     }
 }
 

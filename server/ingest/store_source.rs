@@ -11,6 +11,7 @@ use tokio::runtime::Handle;
 use super::source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
 use crate::map::SiteMaps;
 use crate::storage::ingest::{self, LoggedFrame, ReplayCursor};
+use crate::storage::cameras::CameraRow;
 use crate::storage::{Db, cameras, objects, sites};
 
 /// See the module docs.
@@ -24,6 +25,21 @@ impl StoreSource {
     /// Over `db` and the site maps; the blocking calls run their queries on `handle`'s runtime.
     pub fn new(db: Db, maps: Arc<SiteMaps>, handle: Handle) -> Arc<StoreSource> {
         Arc::new(StoreSource { db, maps, handle })
+    }
+}
+
+/// A stored camera as the pipeline uses it.
+pub fn live_camera(r: CameraRow) -> LiveCamera {
+    LiveCamera {
+        setup: CameraSetup {
+            name: r.name.clone(),
+            camera: r.camera(),
+            homography: r.homography(),
+            // The server's own detector scores on YOLO's scale, not an outside detector's.
+            tracker: r.record.video.is_some().then(TrackerConfig::for_yolo),
+        },
+        id: r.id,
+        revision: r.updated_us,
     }
 }
 
@@ -41,20 +57,7 @@ impl SiteSource for StoreSource {
 
     fn cameras(&self, site_id: &str) -> Result<Vec<LiveCamera>, String> {
         let rows = self.handle.block_on(cameras::list_for_site(&self.db, site_id)).map_err(|e| e.to_string())?;
-        Ok(rows
-            .into_iter()
-            .map(|r| LiveCamera {
-                setup: CameraSetup {
-                    name: r.name.clone(),
-                    camera: r.camera(),
-                    homography: r.homography(),
-                    // The server's own detector scores on YOLO's scale, not an outside detector's.
-                    tracker: r.record.video.is_some().then(TrackerConfig::for_yolo),
-                },
-                id: r.id,
-                revision: r.updated_us,
-            })
-            .collect())
+        Ok(rows.into_iter().map(live_camera).collect())
     }
 
     fn map(&self, site_id: &str) -> Result<Option<LiveMap>, String> {

@@ -166,6 +166,28 @@ pub async fn replace(db: &Db, row: &CameraRow) -> Result<bool, StorageError> {
     Ok(done.rows_affected() == 1)
 }
 
+/// Replaces a camera's pose and report, only if it is still at revision `expected_updated_us` (a
+/// refinement computed from an older pose must not overwrite an edit made meanwhile); `false` when
+/// the camera changed or was deleted since. The entry, intrinsics and ground correspondences stay.
+pub async fn replace_pose(
+    db: &Db,
+    id: &str,
+    expected_updated_us: i64,
+    extrinsics: &Extrinsics,
+    report: &CalibrationReport,
+    updated_us: i64,
+) -> Result<bool, StorageError> {
+    let done = sqlx::query("UPDATE cameras SET extrinsics_json = $2, report_json = $3, updated_us = $4 WHERE id = $1 AND updated_us = $5")
+        .bind(id)
+        .bind(encode(extrinsics)?)
+        .bind(encode(report)?)
+        .bind(updated_us)
+        .bind(expected_updated_us)
+        .execute(db.pool())
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
 /// A site's cameras, oldest first.
 pub async fn list_for_site(db: &Db, site_id: &str) -> Result<Vec<CameraRow>, StorageError> {
     let rows = sqlx::query(concat!("SELECT ", camera_columns!(), " FROM cameras WHERE site_id = $1 ORDER BY created_us, id"))

@@ -140,6 +140,12 @@ pub async fn sites_with_frames(db: &Db) -> Result<Vec<(String, i64)>, StorageErr
     rows.into_iter().map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).collect::<Result<_, sqlx::Error>>().map_err(StorageError::from)
 }
 
+/// Time (µs) of the newest logged frame of `site_id`, if it has any.
+pub async fn newest_frame_us(db: &Db, site_id: &str) -> Result<Option<i64>, StorageError> {
+    let row = sqlx::query("SELECT MAX(t_us) FROM ingest_frames WHERE site_id = $1").bind(site_id).fetch_one(db.pool()).await?;
+    Ok(row.try_get::<Option<i64>, _>(0)?)
+}
+
 /// Forgets the frames of `site_id` older than `before_us` (their positions are stored).
 pub async fn prune(db: &Db, site_id: &str, before_us: i64) -> Result<u64, StorageError> {
     let r = sqlx::query("DELETE FROM ingest_frames WHERE site_id = $1 AND t_us < $2").bind(site_id).bind(before_us).execute(db.pool()).await?;

@@ -57,6 +57,31 @@ pub struct CalibrationReport {
     pub max_rmse_px: Option<f64>,
     /// The ground homography, when at least 4 correspondences lie on the ground.
     pub ground: Option<GroundReport>,
+    /// When `source` is `refinement`: how the pose was refined from the people the site's cameras
+    /// saw together (`null` otherwise).
+    #[serde(default)]
+    pub refinement: Option<PoseRefinement>,
+}
+
+/// A pose refined from shared sightings ([`crate::twin::refine`]) and what it did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PoseRefinement {
+    /// When it was stored (RFC 3339).
+    pub refined_at: String,
+    /// The `source` of the pose it replaced (`correspondences`, `extrinsics` or `refinement`).
+    pub previous_source: String,
+    /// Start and end of the window of logged frames it came from, seconds (site clock).
+    pub window: [f64; 2],
+    /// Shared sightings with a view from this camera.
+    pub sightings: usize,
+    /// Rotation from the previous pose, degrees.
+    pub moved_deg: f64,
+    /// Distance of the camera centre from the previous one, metres.
+    pub moved_m: f64,
+    /// Clicks' reprojection RMSE with the previous pose and with this one, pixels.
+    pub click_rmse_px: [f64; 2],
+    /// Feet's reprojection RMSE with the previous pose and with this one, pixels.
+    pub foot_rmse_px: [f64; 2],
 }
 
 /// What [`prepare`] derived from an entry.
@@ -90,6 +115,7 @@ pub fn prepare(record: &CameraRecord, options: &CalibrationOptions) -> Result<Pr
                 inlier: cal.inliers.clone(),
                 max_rmse_px: options.max_rmse_px,
                 ground: None,
+                refinement: None,
             };
             (cal.intrinsics, cal.extrinsics, report)
         }
@@ -110,7 +136,7 @@ pub fn prepare(record: &CameraRecord, options: &CalibrationOptions) -> Result<Pr
 }
 
 /// How well given extrinsics explain the correspondences.
-fn reprojection_report(camera: &Camera, correspondences: &[Correspondence], options: &CalibrationOptions) -> CalibrationReport {
+pub fn reprojection_report(camera: &Camera, correspondences: &[Correspondence], options: &CalibrationOptions) -> CalibrationReport {
     let residuals: Vec<Option<f64>> = correspondences
         .iter()
         .map(|c| camera.project(&Point3::from(c.site)).map(|p| (p - nalgebra::Vector2::from(c.pixel)).norm()).filter(|r| r.is_finite()))
@@ -129,6 +155,7 @@ fn reprojection_report(camera: &Camera, correspondences: &[Correspondence], opti
         inlier,
         max_rmse_px: None,
         ground: None,
+        refinement: None,
     }
 }
 
