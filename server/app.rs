@@ -54,7 +54,12 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
     }
     let ingest = start_ingest(&db, &config, changes.clone(), live.clone(), objects.clone(), maps.clone()).await?;
     let vision = start_vision(&db, &config, ingest.clone()).await?;
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations, vision })
+    let refiner = crate::twin::refine::CameraRefiner::new(db.clone(), maps.clone(), changes.clone(), config.pipeline.clone());
+    if let Some(every) = config.refine_extrinsics_every {
+        refiner.spawn_periodic(every);
+        tracing::info!(every_s = every.as_secs(), "refining the cameras' extrinsics periodically");
+    }
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations, vision, refiner })
 }
 
 /// The detector (its models loaded off the executor: they may be large) and a feed for every stored

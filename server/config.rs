@@ -31,6 +31,9 @@ pub struct ServerConfig {
     pub registration_workers: usize,
     /// The detector run on cameras that send images (`None`: such cameras are told it is missing).
     pub detector: Option<crate::vision::DetectorSettings>,
+    /// Refine every site's camera poses from shared sightings this often (`None`, the default: only
+    /// when asked over the API).
+    pub refine_extrinsics_every: Option<Duration>,
 }
 
 /// Default upload limit: 20 GiB, enough for a paper-scale TLS scan as uncompressed LAS.
@@ -51,6 +54,7 @@ impl ServerConfig {
             position_retention: Some(crate::objects::DEFAULT_RETENTION),
             registration_workers: 1,
             detector: None,
+            refine_extrinsics_every: None,
         }
     }
 

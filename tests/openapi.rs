@@ -22,6 +22,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("get", "/api/v1/sites/{id}/clouds/{cid}/data"),
     ("get", "/api/v1/sites/{id}/cameras"),
     ("post", "/api/v1/sites/{id}/cameras"),
+    ("post", "/api/v1/sites/{id}/cameras/refine"),
     ("get", "/api/v1/cameras/{cid}"),
     ("put", "/api/v1/cameras/{cid}"),
     ("delete", "/api/v1/cameras/{cid}"),

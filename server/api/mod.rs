@@ -3,6 +3,7 @@
 //! route cannot exist without being documented).
 
 pub mod auth;
+mod camera_refinement;
 pub mod cameras;
 pub mod clouds;
 pub mod error;
@@ -62,6 +63,8 @@ pub struct AppState {
     pub registrations: Arc<crate::jobs::registrations::Registrations>,
     /// Cameras that send images: their feeds and the detector they share.
     pub vision: Arc<crate::vision::Vision>,
+    /// Refinement of the cameras' poses from the people they saw together.
+    pub refiner: Arc<crate::twin::refine::CameraRefiner>,
 }
 
 #[derive(OpenApi)]
@@ -92,6 +95,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(sites::router())
         .merge(clouds::router())
         .merge(cameras::router())
+        .merge(camera_refinement::router())
         .merge(live::router())
         .merge(registrations::router())
         .merge(map::router())

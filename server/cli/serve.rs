@@ -50,6 +50,11 @@ pub struct ServeArgs {
     /// Fusion step of the live pipeline, seconds (0: a step at each distinct input timestamp).
     #[arg(long, env = "SITETWIN_FUSION_STEP", default_value_t = 0.1)]
     pub fusion_step: f64,
+    /// Refine every site's camera poses from the people its cameras saw together this often
+    /// (`30m`, `1h`, …; each run uses the newest 10 minutes of logged frames), as
+    /// `POST /api/v1/sites/{id}/cameras/refine` does on request. Default `off`.
+    #[arg(long, env = "SITETWIN_REFINE_EXTRINSICS_EVERY", value_parser = retention_arg, default_value = "off")]
+    pub refine_extrinsics_every: RetentionArg,
     #[command(flatten)]
     pub detector: DetectorArgs,
 }
@@ -137,7 +142,7 @@ impl DetectorArgs {
     }
 }
 
-/// A parsed `--position-retention` (`None`: keep forever).
+/// A parsed `--position-retention` (`None`: keep forever) or `--refine-extrinsics-every` (`None`: off).
 #[derive(Debug, Clone, Copy)]
 pub struct RetentionArg(pub Option<Duration>);
 
@@ -159,6 +164,7 @@ impl ServeArgs {
         c.pipeline.fusion_step = (self.fusion_step != 0.0).then_some(self.fusion_step);
         c.worker_exe = std::env::current_exe().ok();
         c.detector = self.detector.settings()?;
+        c.refine_extrinsics_every = self.refine_extrinsics_every.0;
         Ok(c)
     }
 }
