@@ -181,7 +181,9 @@ async fn refinement(app: &TestApp) {
     assert_eq!(unchanged["updated_at"], before["updated_at"], "a dry run stores nothing");
 
     // The real thing.
+    let started = std::time::Instant::now();
     let (s, done) = app.json(refine(&site, "")).await;
+    let took = started.elapsed();
     assert_eq!(s, 200, "{done}");
     let moved = report(&done, PERTURBED);
     assert_eq!((moved["refined"].as_bool(), moved["stored"].as_bool()), (Some(true), Some(true)), "{done}");
@@ -195,7 +197,7 @@ async fn refinement(app: &TestApp) {
     assert_eq!(after["intrinsics"], before["intrinsics"]);
     let (rot1, centre1) = pose_difference(&extrinsics(&after["extrinsics"]), &truth[PERTURBED]);
     eprintln!(
-        "{PERTURBED} against its true pose: {rot0:.3}° / {centre0:.3} m posted, {rot1:.3}° / {centre1:.3} m refined; {} sightings in {} frames; cameras: {}",
+        "{PERTURBED} against its true pose: {rot0:.3}° / {centre0:.3} m posted, {rot1:.3}° / {centre1:.3} m refined; {} sightings in {} frames, {took:.2?}; cameras: {}",
         done["sightings"],
         done["frames"],
         done["cameras"]
