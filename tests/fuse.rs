@@ -144,6 +144,41 @@ fn bad_input_is_refused_with_exit_2_and_no_output() {
     assert_eq!(code, Some(2));
     let (code, err, _) = run(&good_cams, &t.join("missing.jsonl"), &[]);
     assert!(code == Some(2) && err.contains("missing.jsonl"), "{err}");
+    // Parameter files: a typo or an out-of-range value is refused, naming the file.
+    let typo = t.join("typo.toml");
+    std::fs::write(&typo, "person_gat = 1.5\n").unwrap();
+    let (code, err, wrote) = run(&good_cams, &good_det, &["--no-refine-extrinsics", "--fusion-config", typo.to_str().unwrap()]);
+    assert!(code == Some(2) && err.contains("typo.toml") && err.contains("person_gat") && !wrote, "{err}");
+    let negative = t.join("negative.toml");
+    std::fs::write(&negative, "merge_time = -1.0\n").unwrap();
+    let (code, err, _) = run(&good_cams, &good_det, &["--no-refine-extrinsics", "--fusion-config", negative.to_str().unwrap()]);
+    assert!(code == Some(2) && err.contains("merge_time"), "{err}");
+    let (code, err, _) = run(&good_cams, &good_det, &["--no-refine-extrinsics", "--tracker-config", typo.to_str().unwrap()]);
+    assert!(code == Some(2) && err.contains("typo.toml"), "{err}");
+}
+
+#[test]
+fn the_refined_cameras_can_be_written_and_reused() {
+    let d = scenario();
+    let t = tempfile_dir("fuse-write-cameras");
+    let fuse_with = |cameras: &Path, out: &Path, extra: &[&str]| {
+        let o = sitetwin().arg("fuse").args(extra).arg("--cameras").arg(cameras).arg("--map").arg(d.join("map.laz")).arg("--detections").arg(d.join("detections.jsonl")).arg("--out").arg(out).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out).unwrap()
+    };
+    let refined = t.join("refined.json");
+    let first = fuse_with(&d.join("calibrated.json"), &t.join("first.jsonl"), &["--write-cameras", refined.to_str().unwrap()]);
+    let given: Value = serde_json::from_str(&std::fs::read_to_string(d.join("calibrated.json")).unwrap()).unwrap();
+    let written: Value = serde_json::from_str(&std::fs::read_to_string(&refined).unwrap()).unwrap();
+    let (given, written) = (given["cameras"].as_array().unwrap(), written["cameras"].as_array().unwrap());
+    assert_eq!(given.len(), written.len());
+    assert!(given.iter().zip(written).any(|(g, w)| g["extrinsics"] != w["extrinsics"]), "the refinement moved no camera");
+    for (g, w) in given.iter().zip(written) {
+        assert_eq!((&g["id"], &g["intrinsics"], &g["correspondences"]), (&w["id"], &w["intrinsics"], &w["correspondences"]));
+    }
+    // The refined cameras, kept as given, reproduce the refined run exactly.
+    let again = fuse_with(&refined, &t.join("again.jsonl"), &["--no-refine-extrinsics"]);
+    assert_eq!(first, again);
 }
 
 fn tempfile_dir(name: &str) -> PathBuf {

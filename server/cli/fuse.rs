@@ -19,6 +19,7 @@ use sitetwin_tracking::calibration::{calibrate_record, CalibrationOptions};
 use sitetwin_tracking::camera::{Camera, CamerasFile};
 use sitetwin_tracking::homography::{ground_correspondences, GroundHomography};
 use sitetwin_tracking::io::jsonl;
+use sitetwin_tracking::fusion::FusionConfig;
 use sitetwin_tracking::io::objects::{FusedObject, ObjectSource, ObjectsLine};
 use sitetwin_tracking::multiview::{Cadence, CameraFrame, CameraSetup, Method, PipelineConfig, SitePipeline, Step};
 use sitetwin_tracking::surface::{SurfaceConfig, SurfaceMap};
@@ -52,6 +53,15 @@ pub struct Args {
     /// Tracker preset (paper, ultralytics, default).
     #[arg(long, default_value = "default")]
     pub preset: String,
+    /// TOML file overriding any of the per-camera tracker's parameters on top of the preset
+    /// (`sitetwin_tracking::config::TrackerConfig`'s fields; unknown keys are an error).
+    #[arg(long)]
+    pub tracker_config: Option<PathBuf>,
+    /// TOML file overriding any of the fusion parameters (`sitetwin_tracking::fusion::FusionConfig`'s
+    /// fields, e.g. `person_gate = 1.5`). Its values are final: they replace the frame-rate-scaled
+    /// defaults rather than being scaled themselves.
+    #[arg(long)]
+    pub fusion_config: Option<PathBuf>,
     /// Re-ordering window for frames out of time order, seconds.
     #[arg(long, default_value_t = 0.2)]
     pub latency: f64,
@@ -62,6 +72,11 @@ pub struct Args {
     /// two or more cameras saw at once (see `refine_cameras`), and the output comes from a second.
     #[arg(long)]
     pub no_refine_extrinsics: bool,
+    /// Also write the cameras as fused (refined extrinsics where the refinement moved them,
+    /// calibrated ones where CAMERAS had none) to this file, in `cameras.json` format: keep the
+    /// refined calibration, or feed it to later runs with `--no-refine-extrinsics`.
+    #[arg(long)]
+    pub write_cameras: Option<PathBuf>,
 }
 
 fn bad(e: impl std::fmt::Display) -> CliError {
@@ -121,13 +136,20 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         None => estimate_fps(&lines).ok_or_else(|| CliError::BadInput("cannot tell the frame rate from the timestamps; give --fps".into()))?,
     };
     let mut config = PipelineConfig::new(method, fps);
-    config.tracker = super::track::load_config(&args.preset, None)?;
+    config.tracker = super::track::load_config(&args.preset, args.tracker_config.as_deref())?;
+    if let Some(f) = &args.fusion_config {
+        let text = std::fs::read_to_string(f).map_err(|e| bad(format!("cannot read {}: {e}", f.display())))?;
+        config.fusion = FusionConfig::from_toml_over(&text, &config.fusion).map_err(|e| bad(format!("{}: {e}", f.display())))?;
+    }
     config.latency = args.latency;
     if let Some(s) = args.step {
         config.cadence = Cadence::Fixed(s);
     }
     if method == Method::Raymarch && !args.no_refine_extrinsics && setups.len() >= 2 {
         super::refine_cameras::refine(&mut setups, &cameras.cameras, &map, &config, &lines, &index)?;
+    }
+    if let Some(path) = &args.write_cameras {
+        write_cameras(path, &cameras, &setups)?;
     }
     let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
     let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
@@ -174,6 +196,16 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         map_built.as_secs_f64(),
     );
     Ok(())
+}
+
+/// `cameras` with each camera's extrinsics replaced by the pose fusion uses.
+fn write_cameras(path: &Path, cameras: &CamerasFile, setups: &[CameraSetup]) -> Result<(), CliError> {
+    let mut used = cameras.clone();
+    for (rec, setup) in used.cameras.iter_mut().zip(setups) {
+        rec.extrinsics = Some(setup.camera.extrinsics);
+    }
+    let text = serde_json::to_string_pretty(&used).map_err(|e| CliError::Failed(format!("cannot serialise the cameras: {e}")))?;
+    std::fs::write(path, text + "\n").map_err(|e| CliError::Failed(format!("cannot write {}: {e}", path.display())))
 }
 
 fn display(p: &Path) -> String {

@@ -203,14 +203,7 @@ impl TrackerConfig {
     /// `base` with the fields present in the TOML text replaced. Unknown keys and wrong types are
     /// errors; the result is validated.
     pub fn from_toml_over(text: &str, base: &TrackerConfig) -> Result<Self> {
-        let overrides: toml::Table =
-            toml::from_str(text).map_err(|e| TrackingError::Config(format!("TOML: {e}")))?;
-        let mut merged = toml::Table::try_from(base)
-            .map_err(|e| TrackingError::Config(format!("cannot serialise base config: {e}")))?;
-        merge(&mut merged, overrides);
-        let cfg: TrackerConfig = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e| TrackingError::Config(format!("{e}")))?;
+        let cfg: TrackerConfig = toml_over(text, base)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -281,6 +274,16 @@ impl TrackerConfig {
             self.track_buffer as u64
         }
     }
+}
+
+/// `base` with the fields present in the TOML text replaced, for any parameter struct that
+/// refuses unknown fields: a typo in an override file is an error, never silently ignored. The
+/// caller validates the result.
+pub(crate) fn toml_over<T: Serialize + serde::de::DeserializeOwned>(text: &str, base: &T) -> Result<T> {
+    let overrides: toml::Table = toml::from_str(text).map_err(|e| TrackingError::Config(format!("TOML: {e}")))?;
+    let mut merged = toml::Table::try_from(base).map_err(|e| TrackingError::Config(format!("cannot serialise base config: {e}")))?;
+    merge(&mut merged, overrides);
+    toml::Value::Table(merged).try_into().map_err(|e| TrackingError::Config(format!("{e}")))
 }
 
 fn merge(into: &mut toml::Table, from: toml::Table) {

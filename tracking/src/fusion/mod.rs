@@ -40,8 +40,10 @@ use binding::Binding;
 use object::{Family, Object};
 use triangulate::WeightedRay;
 
-/// Fusion parameters. `Default` gives the values below.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Fusion parameters. `Default` gives the values below; [`FusionConfig::from_toml_over`] changes
+/// any subset of them from a TOML file.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FusionConfig {
     /// Horizontal white-acceleration density for people, m²/s³. Default 0.3 (walkers keep their pace;
     /// 1.0 followed the pixel noise: WILDTRACK IDF1 0.82 against 0.85, synthetic ATE 0.31 against 0.29).
@@ -89,10 +91,19 @@ pub struct FusionConfig {
     pub sync_window: f64,
     /// Minimum angle between rays to triangulate, degrees. Default 10.
     pub min_triangulation_angle_deg: f64,
-    /// Two people closer than this for `merge_frames` steps and never seen apart merge, m. Default 0.5.
+    /// Two objects closer than this count as close for a merge (see [`merge`]), m. Default 0.5.
     pub merge_distance: f64,
-    /// Steps of closeness before a merge. Default 8.
-    pub merge_frames: u32,
+    /// Up to this far apart, two objects also count as close when their positions agree within
+    /// their uncertainties (`merge_chi2`): one far-away worker placed twice along two cameras'
+    /// grazing rays, m. Default 1.5.
+    pub merge_max_distance: f64,
+    /// Squared Mahalanobis distance (2 dof, ground plane) of two objects' positions under both
+    /// covariances below which they agree. Default 6.0 (95 %; 0 turns the rule off, which costs the
+    /// synthetic site's seed 3 MOTA 0.82 → 0.79).
+    pub merge_chi2: f64,
+    /// How long two objects must stay close, never seen apart by one camera, before they merge, s.
+    /// Default 0.2 (synthetic site seed 3: MOTA 0.82 against 0.77 at 0.5 s; WILDTRACK unchanged).
+    pub merge_time: f64,
 }
 
 impl Default for FusionConfig {
@@ -120,7 +131,9 @@ impl Default for FusionConfig {
             sync_window: 0.06,
             min_triangulation_angle_deg: 10.0,
             merge_distance: 0.5,
-            merge_frames: 8,
+            merge_max_distance: 1.5,
+            merge_chi2: 6.0,
+            merge_time: 0.2,
         }
     }
 }
@@ -143,6 +156,14 @@ impl FusionConfig {
         self
     }
 
+    /// `base` with the fields the TOML text names replaced (`person_gate = 1.5`); unknown keys,
+    /// wrong types and out-of-range values are errors.
+    pub fn from_toml_over(text: &str, base: &FusionConfig) -> Result<FusionConfig> {
+        let cfg: FusionConfig = crate::config::toml_over(text, base)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Checks every value is finite and in range.
     pub fn validate(&self) -> Result<()> {
         let positive = [
@@ -161,16 +182,20 @@ impl FusionConfig {
             ("max_lost", self.max_lost),
             ("gate_growth_time", self.gate_growth_time),
             ("merge_distance", self.merge_distance),
+            ("merge_max_distance", self.merge_max_distance),
         ];
         for (n, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and > 0")));
             }
         }
-        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg)] {
+        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and ≥ 0")));
             }
+        }
+        if self.merge_max_distance < self.merge_distance {
+            return Err(TrackingError::Config(format!("fusion.merge_max_distance = {} must be at least merge_distance = {}", self.merge_max_distance, self.merge_distance)));
         }
         if self.confirm_hits == 0 {
             return Err(TrackingError::Config("fusion.confirm_hits must be at least 1".into()));
@@ -242,7 +267,8 @@ pub struct Fusion {
     bindings: HashMap<(usize, u64), Binding>,
     /// Object pairs seen apart by one camera in one frame: never merged.
     distinct: std::collections::HashSet<(u64, u64)>,
-    close: HashMap<(u64, u64), u32>,
+    /// Object pairs close now, with the time they became close.
+    close: HashMap<(u64, u64), f64>,
     next_id: u64,
     stats: FusionStats,
 }
@@ -500,6 +526,11 @@ mod tests {
         assert!(coasting[0].predicted && coasting[0].method == method::PREDICTED && coasting[0].sources.is_empty());
         assert!(f.present(2.5).is_empty());
         let bad = FusionConfig { gate_chi2: f64::NAN, ..FusionConfig::default() };
+        let tuned = FusionConfig::from_toml_over("person_gate = 1.5\nmerge_time = 0.2\n", &FusionConfig::default()).unwrap();
+        assert_eq!((tuned.person_gate, tuned.merge_time, tuned.max_lost), (1.5, 0.2, FusionConfig::default().max_lost));
+        assert!(FusionConfig::from_toml_over("person_gat = 1.5\n", &FusionConfig::default()).is_err(), "a typo is refused");
+        assert!(FusionConfig::from_toml_over("person_gate = -1.0\n", &FusionConfig::default()).is_err(), "out of range is refused");
+        assert!(FusionConfig::from_toml_over("person_gate = \"wide\"\n", &FusionConfig::default()).is_err());
         assert!(Fusion::new(bad).is_err());
         assert!(Fusion::new(FusionConfig { confirm_hits: 0, ..FusionConfig::default() }).is_err());
     }
