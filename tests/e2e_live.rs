@@ -136,8 +136,13 @@ async fn e2e(backend: Backend) {
     let collector = tokio::spawn({
         let seen = seen.clone();
         async move {
-            while let Ok(Some(Ok(Message::Text(t)))) = tokio::time::timeout(Duration::from_secs(30), live.next()).await {
-                seen.lock().unwrap().push(serde_json::from_str(&t).unwrap());
+            // The server pings every 15 s: a slow run outlives that, and a ping is not the end.
+            loop {
+                match tokio::time::timeout(Duration::from_secs(30), live.next()).await {
+                    Ok(Some(Ok(Message::Text(t)))) => seen.lock().unwrap().push(serde_json::from_str(&t).unwrap()),
+                    Ok(Some(Ok(Message::Ping(_) | Message::Pong(_)))) => {}
+                    _ => break,
+                }
             }
         }
     });
