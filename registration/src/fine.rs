@@ -1,13 +1,18 @@
 //! The ICP stage of the pipeline: what fine registration aligns the source to, and its schedule.
 //!
-//! The coarse stages always move the downsampled source against the full target's points (k-d
-//! tree), each with a PCA normal (≤ 20 neighbours within 2 voxels) computed on first use: only the
-//! target points near the source ever get one. Two fine targets, both used with **every source
-//! point** in the last stage:
-//! - [`FineTarget::Points`] — the same target points; the last schedule distance (½ voxel) moves
-//!   every source point.
+//! The coarse stages move the downsampled source; the fine target's points carry a PCA normal
+//! (≤ 20 neighbours within 2 voxels) computed on first use: only the target points near the source
+//! ever get one. Two fine targets, both used with **every source point** in the last stage:
+//! - [`FineTarget::Points`] — the target's points; the last schedule distance (½ voxel) moves
+//!   every source point. The coarse stages (4, 2, 1 voxel) align to the **downsampled target**
+//!   ([`Clouds::coarse`], one point per voxel with the normals the global stage computed): at those
+//!   distances the full target only adds points to search (3DMatch's holds ~400 points within
+//!   0.2 m of a query; a Velodyne scan thousands near the car), not accuracy, which the last stage
+//!   on every point sets. The full target's searches go through grids built for the schedule's
+//!   distances ([`near_grids`]).
 //! - [`FineTarget::PlaneMap`] — a fine voxel map of local planes ([`PlaneMap`], cells ≤ 0.1 m,
-//!   VGICP-style), backed by the target's points where a cell has no plane
+//!   VGICP-style), backed by the target's points where a cell has no plane; the coarse stages align
+//!   to the full target's points (k-d tree) as before
 //!   ([`MapWithPoints`]: a photogrammetric wall is too sparse for 0.3 m blocks, and without
 //!   walls nothing holds the heading). The schedule down to 1 voxel runs on the downsampled source,
 //!   ½ voxel, 3 cells and 1.5 cells on every k-th source point (at most [`MID_SAMPLE_POINTS`]),
@@ -26,7 +31,7 @@ use nalgebra::{Matrix4, Point3};
 use crate::error::{RegistrationError, Result};
 use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, MapWithPoints, PointTarget, TargetNormals};
 use crate::normals::{LazyNormals, NormalParams, Orientation};
-use crate::search::{KdTree, PlaneMap};
+use crate::search::{KdTree, NearGrid, PlaneMap};
 
 /// What fine registration aligns the source to (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +75,25 @@ pub struct Clouds<'a> {
     pub dst: &'a [Point3<f64>],
     /// Their k-d tree.
     pub dst_tree: &'a KdTree,
+    /// Grids over them for the schedule's distances ([`near_grids`]; may be empty).
+    pub dst_grids: &'a [NearGrid],
+    /// What the coarse stages align to when fine registration uses the target's points: the
+    /// downsampled target with its normals (see the module docs); `None`: the target's points.
+    pub coarse: Option<&'a PointTarget<'a>>,
+}
+
+/// Grids over the target's points, one per distinct schedule distance (metres), for targets
+/// under [`PLANE_MAP_MIN_POINTS`] points: there each iteration's correspondence search costs a few
+/// hash lookups instead of a k-d tree descent, and the grids (28 bytes a point each) stay small.
+/// Larger targets get none and keep the k-d tree, which they need anyway for their normals.
+pub fn near_grids(dst: &[Point3<f64>], distances: &[f64]) -> Result<Vec<NearGrid>> {
+    if dst.len() >= PLANE_MAP_MIN_POINTS {
+        return Ok(Vec::new());
+    }
+    let mut distinct: Vec<f64> = distances.to_vec();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup();
+    distinct.iter().map(|&d| NearGrid::new(dst, d)).collect()
 }
 
 /// Normals of the target's points for [`PointTarget`]: within `normal_radius`, at most 20
@@ -96,35 +120,54 @@ fn stride_sample(points: &[Point3<f64>], most: usize) -> Vec<Point3<f64>> {
 /// describe for each target. `normals` are those of the target's points ([`lazy_normals`]; unused
 /// by point-to-point), `map` the plane map when the fine target is one.
 pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap>, init: &Matrix4<f64>, params: &IcpParams) -> Result<IcpResult> {
+    let coarse = run_coarse(clouds, normals, init, params)?;
+    run_fine(clouds, normals, map, init, coarse, params)
+}
+
+/// The coarse stages alone (every distance but the last, on the downsampled source), from `init`;
+/// `None` when the schedule has only one distance. [`run_fine`] continues from their result.
+pub fn run_coarse(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, init: &Matrix4<f64>, params: &IcpParams) -> Result<Option<IcpResult>> {
+    if params.distances.is_empty() {
+        return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
+    }
+    let coarse = &params.distances[..params.distances.len() - 1];
+    if coarse.is_empty() {
+        return Ok(None);
+    }
+    let points = point_target(clouds, normals, params.method);
+    Ok(Some(icp_to(clouds.src_down, clouds.coarse.unwrap_or(&points), init, &IcpParams { distances: coarse.to_vec(), ..params.clone() })?))
+}
+
+/// The target's points as ICP sees them: with their lazy normals for point-to-plane.
+fn point_target<'a>(clouds: &Clouds<'a>, normals: &'a LazyNormals<'a>, method: IcpMethod) -> PointTarget<'a> {
+    let normals = match method {
+        IcpMethod::PointToPlane => TargetNormals::Lazy(normals),
+        IcpMethod::PointToPoint => TargetNormals::None,
+    };
+    PointTarget { points: clouds.dst, tree: clouds.dst_tree, grids: clouds.dst_grids, normals }
+}
+
+/// The rest of the schedule after [`run_coarse`] (its result `coarse`, started from `init`).
+pub fn run_fine(
+    clouds: &Clouds<'_>,
+    normals: &LazyNormals<'_>,
+    map: Option<&PlaneMap>,
+    init: &Matrix4<f64>,
+    coarse: Option<IcpResult>,
+    params: &IcpParams,
+) -> Result<IcpResult> {
     if params.distances.is_empty() {
         return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
     }
     let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
-    let normals = match params.method {
-        IcpMethod::PointToPlane => TargetNormals::Lazy(normals),
-        IcpMethod::PointToPoint => TargetNormals::None,
-    };
-    let points = PointTarget { points: clouds.dst, tree: clouds.dst_tree, normals };
+    let points = point_target(clouds, normals, params.method);
+    let t = coarse.as_ref().map_or(*init, |r| r.transform);
     let (coarse, last) = match map {
-        None => {
-            let (coarse, fine) = params.distances.split_at(params.distances.len() - 1);
-            let first = match coarse.is_empty() {
-                true => None,
-                false => Some(icp_to(clouds.src_down, &points, init, &with(coarse))?),
-            };
-            let t = first.as_ref().map_or(*init, |r| r.transform);
-            (first, icp_to(clouds.src, &points, &t, &with(fine))?)
-        }
+        None => (coarse, icp_to(clouds.src, &points, &t, &with(&params.distances[params.distances.len() - 1..]))?),
         Some(map) => {
-            let (coarse, mid) = params.distances.split_at(params.distances.len() - 1);
+            let mid = &params.distances[params.distances.len() - 1..];
             let sample = stride_sample(clouds.src, MID_SAMPLE_POINTS);
-            let mut t = *init;
-            let mut stages = Vec::new();
-            if !coarse.is_empty() {
-                let r = icp_to(clouds.src_down, &points, &t, &with(coarse))?;
-                stages.extend(r.stages);
-                t = r.transform;
-            }
+            let mut stages: Vec<_> = coarse.into_iter().flat_map(|r| r.stages).collect();
             let r = icp_to(&sample, &points, &t, &with(mid))?;
             stages.extend(r.stages);
             // The map stages converge on the sample first, so the last stage, on every source

@@ -23,7 +23,7 @@ use crate::estimation::{weighted_rigid, PlaneSystem};
 use crate::pose::{rotation_angle, transform_point};
 use crate::normals::LazyNormals;
 use crate::robust_kernel::RobustKernel;
-use crate::search::{KdTree, PlaneMap};
+use crate::search::{KdTree, NearGrid, PlaneMap};
 
 /// The error metric minimised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,6 +86,13 @@ pub const STEP_ROTATION: f64 = 1e-4;
 /// nearest-neighbour searches over the source.
 pub const STEP_TRANSLATION: f64 = 1e-3;
 
+/// Fewest source points one parallel job of an iteration gets; below it an iteration runs on the
+/// calling thread without touching the thread pool. A few thousand correspondence searches take
+/// ~0.1-1 ms, against tens of microseconds to wake a pool thread and hand it the job (far more when
+/// it has been descheduled on a loaded machine), once per iteration: the bunny's 400 points ran 40
+/// iterations in 12-20 ms.
+pub const PARALLEL_CHUNK: usize = 2048;
+
 /// What one stage of the schedule did.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct IcpStage {
@@ -145,12 +152,16 @@ pub struct Correspondence {
     pub dist_sq: f64,
 }
 
-/// The target's own points: nearest neighbour by k-d tree, with their normals.
+/// The target's own points: nearest neighbour by a grid built for the query's distance where one is
+/// given, by k-d tree otherwise, with their normals.
 pub struct PointTarget<'a> {
     /// The target points the tree was built over.
     pub points: &'a [Point3<f64>],
     /// Their k-d tree.
     pub tree: &'a KdTree,
+    /// Grids over the same points (any number, any order): a query at distance d uses one built for a
+    /// radius in [d, 2 d] (see [`NearGrid`]), the tree when none is.
+    pub grids: &'a [NearGrid],
     /// Their normals.
     pub normals: TargetNormals<'a>,
 }
@@ -169,7 +180,11 @@ pub enum TargetNormals<'a> {
 impl IcpTarget for PointTarget<'_> {
     #[inline]
     fn correspond(&self, q: &Point3<f64>, max_distance: f64) -> Option<Correspondence> {
-        let n = self.tree.nearest_within(q, max_distance)?;
+        let grid = self.grids.iter().find(|g| (max_distance..=2.0 * max_distance).contains(&g.radius()));
+        let n = match grid {
+            Some(g) => g.nearest_within(q, max_distance)?,
+            None => self.tree.nearest_within(q, max_distance)?,
+        };
         let normal = match self.normals {
             TargetNormals::None => Vector3::zeros(),
             TargetNormals::Given(nrm) => nrm[n.index],
@@ -231,7 +246,7 @@ pub fn icp(
         return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
     }
     let normals = dst_normals.map_or(TargetNormals::None, TargetNormals::Given);
-    icp_to(src, &PointTarget { points: dst, tree: dst_tree, normals }, init, params)
+    icp_to(src, &PointTarget { points: dst, tree: dst_tree, grids: &[], normals }, init, params)
 }
 
 /// Runs ICP from `init` against any [`IcpTarget`]. Point-to-point uses the correspondences'
@@ -320,12 +335,14 @@ pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>,
 /// Every source point moved by `t` with its correspondence within `dist` (point-to-point needs them
 /// all at once for its closed form).
 fn correspondences(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64) -> Vec<(Point3<f64>, Correspondence)> {
-    src.par_iter()
-        .filter_map(|p| {
-            let q = transform_point(t, p);
-            Some((q, target.correspond(&q, dist)?))
-        })
-        .collect()
+    let pair = |p: &Point3<f64>| {
+        let q = transform_point(t, p);
+        Some((q, target.correspond(&q, dist)?))
+    };
+    match src.len() < PARALLEL_CHUNK {
+        true => src.iter().filter_map(pair).collect(),
+        false => src.par_iter().with_min_len(PARALLEL_CHUNK).filter_map(pair).collect(),
+    }
 }
 
 /// The point-to-plane system of one iteration, with the number of correspondences and the sum of
@@ -334,15 +351,17 @@ fn correspondences(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64
 fn plane_system(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64, kernel: &RobustKernel) -> (PlaneSystem, usize, f64) {
     let reference = transform_point(t, &src[0]);
     let empty = || (PlaneSystem::new(reference), 0usize, 0.0f64);
-    src.par_iter()
-        .fold(empty, |(mut system, n, sum), p| {
-            let q = transform_point(t, p);
-            let Some(c) = target.correspond(&q, dist) else { return (system, n, sum) };
-            // A correspondence without a normal counts for fitness but cannot pull.
-            if c.normal != Vector3::zeros() {
-                system.add(&q, &c.point, &c.normal, kernel.weight(c.normal.dot(&(q - c.point))));
-            }
-            (system, n + 1, sum + c.dist_sq)
-        })
-        .reduce(empty, |a, b| (a.0.merge(&b.0), a.1 + b.1, a.2 + b.2))
+    let add = |(mut system, n, sum): (PlaneSystem, usize, f64), p: &Point3<f64>| {
+        let q = transform_point(t, p);
+        let Some(c) = target.correspond(&q, dist) else { return (system, n, sum) };
+        // A correspondence without a normal counts for fitness but cannot pull.
+        if c.normal != Vector3::zeros() {
+            system.add(&q, &c.point, &c.normal, kernel.weight(c.normal.dot(&(q - c.point))));
+        }
+        (system, n + 1, sum + c.dist_sq)
+    };
+    match src.len() < PARALLEL_CHUNK {
+        true => src.iter().fold(empty(), add),
+        false => src.par_iter().with_min_len(PARALLEL_CHUNK).fold(empty, add).reduce(empty, |a, b| (a.0.merge(&b.0), a.1 + b.1, a.2 + b.2)),
+    }
 }

@@ -12,8 +12,8 @@
 //! 6. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
 //! 7. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
 //!    schedule and targets in [`crate::fine`]): the coarse stages move the downsampled source against
-//!    the full target's points (normals computed as they are first needed); fine registration then
-//!    moves **every source point**, against the target's points at ½ voxel
+//!    the downsampled target (the full target's points when fine registration uses a plane map);
+//!    fine registration then moves **every source point**, against the target's points at ½ voxel
 //!    ([`FineTarget::Points`]) or, for large targets, against a fine voxel map of local planes at
 //!    0.3 and 0.15 m ([`FineTarget::PlaneMap`], cells ≤ 0.1 m). If global registration found
 //!    nothing, or its ICP ends worse than ICP from the initial transform, the better of the two is
@@ -33,8 +33,8 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::fine::{lazy_normals, run as run_icp, Clouds, FineTarget};
-use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage};
+use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse, run_fine, Clouds, FineTarget};
+use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage, PointTarget, TargetNormals};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
@@ -405,12 +405,13 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
     lap("voxel", [src_down.len(), dst_down.len()], &mut stages);
 
     let dst_down_tree = KdTree::new(&dst_down);
+    let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 30, orientation: Orientation::AboveCentroid };
+    let mut dst_down_normals = None;
     let mut global = None;
     let mut global_t = None;
     if settings.global {
         progress("normals", 0.1);
         let src_down_tree = KdTree::new(&src_down);
-        let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 30, orientation: Orientation::AboveCentroid };
         let src_n = estimate_normals(&src_down, &src_down_tree, &np);
         let dst_n = estimate_normals(&dst_down, &dst_down_tree, &np);
         lap("normals", [src_down.len(), dst_down.len()], &mut stages);
@@ -452,20 +453,39 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
             global_t = Some(r.transform);
         }
         lap("ransac", [src_down.len(), dst_down.len()], &mut stages);
+        dst_down_normals = Some(dst_n);
     }
 
     progress("icp", 0.6);
     let dst_tree = KdTree::new(&dst);
-    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree };
-    let normals = lazy_normals(&clouds, settings.normal_radius_voxels * voxel);
     let map = match settings.fine.map_cell(dst.len(), voxel, settings.icp_method) {
         Some(cell) => Some(PlaneMap::new(&dst, cell)?),
         None => None,
     };
+    let icp_distances: Vec<f64> = settings.icp_distances_voxels.iter().map(|d| d * voxel).collect();
+    let (coarse_distances, fine_distance) = icp_distances.split_at(icp_distances.len() - 1);
+    // Fine registration against the target's points: the coarse stages run against the downsampled
+    // target (see `fine`), with the normals the global stage computed for it.
+    let (down_normals, down_grids);
+    let coarse = match map.is_none() && !coarse_distances.is_empty() {
+        true => {
+            down_normals = dst_down_normals.take().unwrap_or_else(|| estimate_normals(&dst_down, &dst_down_tree, &np));
+            down_grids = near_grids(&dst_down, coarse_distances)?;
+            let normals = match settings.icp_method {
+                IcpMethod::PointToPlane => TargetNormals::Given(&down_normals),
+                IcpMethod::PointToPoint => TargetNormals::None,
+            };
+            Some(PointTarget { points: &dst_down, tree: &dst_down_tree, grids: &down_grids, normals })
+        }
+        false => None,
+    };
+    let dst_grids = near_grids(&dst, if coarse.is_some() { fine_distance } else { &icp_distances })?;
+    let clouds = Clouds { src: &src, src_down: &src_down, dst: &dst, dst_tree: &dst_tree, dst_grids: &dst_grids, coarse: coarse.as_ref() };
+    let normals = lazy_normals(&clouds, settings.normal_radius_voxels * voxel);
     lap("icp_normals", [0, dst.len()], &mut stages);
     let params = IcpParams {
         method: settings.icp_method,
-        distances: settings.icp_distances_voxels.iter().map(|d| d * voxel).collect(),
+        distances: icp_distances,
         kernel: RobustKernel::Tukey(1.0),
         kernel_ratio: 1.0,
         criteria: settings.icp_criteria,
@@ -477,10 +497,22 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         None => (run(&Matrix4::identity())?, "init"),
     };
     // A global answer whose ICP ends poorly is checked against plain ICP from the initial transform.
+    // Its coarse stages (on the downsampled source) run first; the rest of its schedule only if they
+    // end with more of the source on the target than the global start's did at that stage. On a
+    // partial overlap (3DMatch keeps 38 % at ½ voxel) the check always runs, and a start far from
+    // the answer loses at the coarse stage.
     if kept.1 == "global" && (score(&kept.0) < 0.5 || !kept.0.converged()) {
-        let alt = run(&Matrix4::identity())?;
-        if score(&alt) > score(&kept.0) && settings.prior.admits(&alt.transform, &src_centroid) {
-            kept = (alt, "init");
+        let identity = Matrix4::identity();
+        let alt_coarse = run_coarse(&clouds, &normals, &identity, &params)?;
+        let ahead = match &alt_coarse {
+            Some(a) => a.stages.last().map(|s| s.fitness) > kept.0.stages.get(a.stages.len() - 1).map(|s| s.fitness),
+            None => true,
+        };
+        if ahead {
+            let alt = run_fine(&clouds, &normals, map.as_ref(), &identity, alt_coarse, &params)?;
+            if score(&alt) > score(&kept.0) && settings.prior.admits(&alt.transform, &src_centroid) {
+                kept = (alt, "init");
+            }
         }
     }
     let (icp_result, icp_start) = kept;

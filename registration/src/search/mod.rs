@@ -8,14 +8,19 @@
 //!   of its 3×3×3 block; the target of fine ICP on large clouds, where per-point k-NN normals cost
 //!   minutes and a single noisy target point is a poor anchor. Cells are hashed with
 //!   [`cell_hash`]'s multiply-xorshift hasher.
+//! - [`NearGrid`]: a hashed voxel grid answering "nearest point within r" for an r known when it is
+//!   built (cells of 2 r, at most 8 lookups); ICP's correspondence search on clouds small enough to
+//!   hold one grid per schedule distance, where the k-d tree's bounded query dominated the run.
 //! - [`feature_knn`]: exact k-nearest FPFH descriptors by blocked brute force (a GEMM), which
 //!   beats a k-d tree in 33 dimensions.
 
 pub mod cell_hash;
 mod feature_knn;
 mod kdtree;
+mod near_grid;
 mod plane_map;
 
 pub use feature_knn::{feature_knn, feature_nn_both};
 pub use kdtree::{KdTree, Neighbour};
+pub use near_grid::NearGrid;
 pub use plane_map::{Plane, PlaneMap, PlaneMatch, MIN_BLOCK_POINTS};
