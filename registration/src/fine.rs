@@ -29,7 +29,7 @@
 use nalgebra::{Matrix4, Point3};
 
 use crate::error::{RegistrationError, Result};
-use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, MapWithPoints, PointTarget, TargetNormals};
+use crate::icp::{icp_to, IcpMethod, IcpParams, IcpResult, IcpStage, MapWithPoints, PointTarget, TargetNormals};
 use crate::normals::{LazyNormals, NormalParams, Orientation};
 use crate::search::{KdTree, NearGrid, PlaneMap};
 
@@ -127,15 +127,50 @@ pub fn run(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, map: Option<&PlaneMap
 /// The coarse stages alone (every distance but the last, on the downsampled source), from `init`;
 /// `None` when the schedule has only one distance. [`run_fine`] continues from their result.
 pub fn run_coarse(clouds: &Clouds<'_>, normals: &LazyNormals<'_>, init: &Matrix4<f64>, params: &IcpParams) -> Result<Option<IcpResult>> {
+    match run_coarse_while(clouds, normals, init, params, |_, _| true)? {
+        Coarse::Ran(r) => Ok(Some(r)),
+        Coarse::NoStages | Coarse::Abandoned => Ok(None),
+    }
+}
+
+/// What [`run_coarse_while`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Coarse {
+    /// The schedule has a single distance: there are no coarse stages.
+    NoStages,
+    /// Every coarse stage ran.
+    Ran(IcpResult),
+    /// A stage ended without `keep` holding; the rest did not run.
+    Abandoned,
+}
+
+/// As [`run_coarse`], one stage at a time (the same result: each stage starts where the last
+/// ended), giving up after the first stage `i` whose end `keep(i, stage)` rejects.
+pub fn run_coarse_while(
+    clouds: &Clouds<'_>,
+    normals: &LazyNormals<'_>,
+    init: &Matrix4<f64>,
+    params: &IcpParams,
+    keep: impl Fn(usize, &IcpStage) -> bool,
+) -> Result<Coarse> {
     if params.distances.is_empty() {
         return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
     }
-    let coarse = &params.distances[..params.distances.len() - 1];
-    if coarse.is_empty() {
-        return Ok(None);
-    }
     let points = point_target(clouds, normals, params.method);
-    Ok(Some(icp_to(clouds.src_down, clouds.coarse.unwrap_or(&points), init, &IcpParams { distances: coarse.to_vec(), ..params.clone() })?))
+    let target = clouds.coarse.unwrap_or(&points);
+    let mut done: Option<IcpResult> = None;
+    for (i, &d) in params.distances[..params.distances.len() - 1].iter().enumerate() {
+        let t = done.as_ref().map_or(*init, |r| r.transform);
+        let r = icp_to(clouds.src_down, target, &t, &IcpParams { distances: vec![d], ..params.clone() })?;
+        if !r.stages.last().is_some_and(|s| keep(i, s)) {
+            return Ok(Coarse::Abandoned);
+        }
+        done = Some(match done {
+            Some(prev) => IcpResult { stages: prev.stages.into_iter().chain(r.stages).collect(), ..r },
+            None => r,
+        });
+    }
+    Ok(done.map_or(Coarse::NoStages, Coarse::Ran))
 }
 
 /// The target's points as ICP sees them: with their lazy normals for point-to-plane.

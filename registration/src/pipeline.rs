@@ -33,7 +33,7 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse, run_fine, Clouds, FineTarget};
+use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse_while, run_fine, Clouds, Coarse, FineTarget};
 use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage, PointTarget, TargetNormals};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
@@ -497,18 +497,21 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         None => (run(&Matrix4::identity())?, "init"),
     };
     // A global answer whose ICP ends poorly is checked against plain ICP from the initial transform.
-    // Its coarse stages (on the downsampled source) run first; the rest of its schedule only if they
-    // end with more of the source on the target than the global start's did at that stage. On a
-    // partial overlap (3DMatch keeps 38 % at ½ voxel) the check always runs, and a start far from
-    // the answer loses at the coarse stage.
+    // Its coarse stages (on the downsampled source) run one at a time, and it is given up as soon as
+    // one hits its iteration cap unsettled (a start still sliding towards some basin: 3DMatch's
+    // identity, ~20° and 0.5 m off, runs 30 + 30 + 30 iterations without settling) or ends with no
+    // more of the source on the target than the global start's did at that stage. On a partial
+    // overlap (3DMatch keeps 38 % at ½ voxel) the check always runs; a start near the answer
+    // settles within a few iterations per stage.
     if kept.1 == "global" && (score(&kept.0) < 0.5 || !kept.0.converged()) {
         let identity = Matrix4::identity();
-        let alt_coarse = run_coarse(&clouds, &normals, &identity, &params)?;
-        let ahead = match &alt_coarse {
-            Some(a) => a.stages.last().map(|s| s.fitness) > kept.0.stages.get(a.stages.len() - 1).map(|s| s.fitness),
-            None => true,
+        let ahead = |i: usize, s: &IcpStage| s.converged && kept.0.stages.get(i).is_none_or(|g| s.fitness > g.fitness);
+        let alt_coarse = match run_coarse_while(&clouds, &normals, &identity, &params, ahead)? {
+            Coarse::Ran(r) => Some(Some(r)),
+            Coarse::NoStages => Some(None),
+            Coarse::Abandoned => None,
         };
-        if ahead {
+        if let Some(alt_coarse) = alt_coarse {
             let alt = run_fine(&clouds, &normals, map.as_ref(), &identity, alt_coarse, &params)?;
             if score(&alt) > score(&kept.0) && settings.prior.admits(&alt.transform, &src_centroid) {
                 kept = (alt, "init");

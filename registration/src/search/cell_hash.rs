@@ -8,6 +8,11 @@
 
 use std::hash::{BuildHasherDefault, Hasher};
 
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::error::{RegistrationError, Result};
+
 /// Hasher of `u64` cell keys (see the module docs).
 #[derive(Debug, Default, Clone, Copy)]
 pub struct CellHasher(u64);
@@ -56,6 +61,32 @@ pub fn pack(i: i64, j: i64, k: i64) -> u64 {
 pub fn unpack(key: u64) -> (i64, i64, i64) {
     let m = AXIS_MAX as u64;
     ((key >> (2 * AXIS_BITS) & m) as i64, (key >> AXIS_BITS & m) as i64, (key & m) as i64)
+}
+
+/// The bounds (min, max corner) of `points` for a grid of cells of edge `cell` packed into keys, or
+/// `None` for no points. `what` names the grid in errors ("plane-map cell", "grid cell"); `margin`
+/// cells per axis are kept free of the key range for neighbours of edge cells.
+///
+/// Errors on a cell that is not a positive finite number, one so small that the cloud spans more
+/// than 2²¹ − `margin` cells along an axis, and on clouds of 2³² points or more (point indices are
+/// stored in `u32`).
+pub fn grid_bounds(points: &[Point3<f64>], cell: f64, margin: i64, what: &str) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(RegistrationError::InvalidParameter(format!("{what} must be a positive number, got {cell}")));
+    }
+    if u32::try_from(points.len()).is_err() {
+        return Err(RegistrationError::InvalidInput(format!("{} points are more than one grid takes (2^32)", points.len())));
+    }
+    let Some(first) = points.first() else { return Ok(None) };
+    let (min, max) = points
+        .par_iter()
+        .fold(|| (first.coords, first.coords), |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)))
+        .reduce(|| (first.coords, first.coords), |a, b| (a.0.inf(&b.0), a.1.sup(&b.1)));
+    let span = ((max - min) / cell).max();
+    if !(span.is_finite() && span < (AXIS_MAX - margin) as f64) {
+        return Err(RegistrationError::InvalidParameter(format!("{what} {cell} m is too small for a cloud {:.1} m across", (max - min).max())));
+    }
+    Ok(Some((min, max)))
 }
 
 #[cfg(test)]

@@ -26,7 +26,7 @@ use std::collections::HashMap;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
-use super::cell_hash::{pack, CellHashBuilder, AXIS_MAX};
+use super::cell_hash::{grid_bounds, pack, CellHashBuilder, AXIS_MAX};
 use super::Neighbour;
 use crate::error::{RegistrationError, Result};
 
@@ -36,10 +36,12 @@ const SUB: i64 = 4;
 /// Sub-cells per cell.
 const SUB_CELLS: usize = (SUB * SUB * SUB) as usize;
 
-/// Cells holding more points than this get a sub-cell table (below it, scanning the run is cheaper
-/// than visiting sub-cells); at most one table per this many points bounds the tables' memory to
-/// ~8 bytes a point.
-pub const DENSE_CELL: u32 = 32;
+/// Cells holding more points than this get a sub-cell table. Below it scanning the run is cheaper
+/// than visiting sub-cells: a query that finds nothing near checks up to 64 sub-cells per cell,
+/// which made ICP's coarse stages against a downsampled target (one point per voxel, ~64 in a
+/// planar cell of 8 voxels) 3× slower at 32. At most one table per this many points bounds the
+/// tables' memory to ~2 bytes a point.
+pub const DENSE_CELL: u32 = 128;
 
 /// No sub-cell table.
 const NO_TABLE: u32 = u32::MAX;
@@ -79,9 +81,6 @@ impl NearGrid {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(RegistrationError::InvalidParameter(format!("grid radius must be a positive number, got {radius}")));
         }
-        if u32::try_from(points.len()).is_err() {
-            return Err(RegistrationError::InvalidInput(format!("{} points are more than one grid takes (2^32)", points.len())));
-        }
         let cell = 2.0 * radius;
         let empty = NearGrid {
             radius,
@@ -93,18 +92,7 @@ impl NearGrid {
             points: Vec::new(),
             indices: Vec::new(),
         };
-        let Some(first) = points.first() else { return Ok(empty) };
-        let (mut min, mut max) = (first.coords, first.coords);
-        for p in points {
-            min = min.inf(&p.coords);
-            max = max.sup(&p.coords);
-        }
-        if !((max - min).max() / cell < AXIS_MAX as f64) {
-            return Err(RegistrationError::InvalidParameter(format!(
-                "grid radius {radius} m is too small for a cloud {:.1} m across",
-                (max - min).max()
-            )));
-        }
+        let Some((min, _)) = grid_bounds(points, cell, 0, "grid cell")? else { return Ok(empty) };
         let grid = NearGrid { anchor: min, ..empty };
         let bits = |p: &Point3<f64>| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
         let mut keyed: Vec<(u64, u8, [u64; 3], u32)> = points
@@ -305,7 +293,7 @@ mod tests {
             .map(|i| match i % 3 {
                 0 => Point3::new(rnd() * 4.0, rnd() * 3.0, 0.01 * rnd()),
                 1 => Point3::new(0.02 * rnd(), rnd() * 3.0, rnd() * 2.0),
-                _ => Point3::new(1.0 + rnd(), 1.0 + rnd(), 1.0 + rnd()),
+                _ => Point3::new(1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd()),
             })
             .collect()
     }
@@ -319,7 +307,7 @@ mod tests {
         queries.extend([Point3::new(-0.05, 0.5, 0.0), Point3::new(4.04, 3.02, -0.03), Point3::new(-1e3, 0.0, 0.0)]);
         for built in [0.02, 0.05, 0.2, 0.5] {
             let grid = NearGrid::new(&pts, built).unwrap();
-            // The blob holds ~130 points per 0.4 m cell: sub-cell tables are exercised.
+            // The blob holds ~1000 points per 0.4 m cell: sub-cell tables are exercised.
             assert_eq!(!grid.tables.is_empty(), built >= 0.2, "built for {built}");
             // At, below and above the radius the grid was built for.
             for radius in [built, 0.5 * built, 3.0 * built] {
@@ -352,7 +340,7 @@ mod tests {
 
     #[test]
     fn a_dense_cell_finds_its_nearest_in_any_sub_cell() {
-        // 500 copies of one point, plus one point per sub-cell corner region: one dense cell.
+        // 500 points at one spot, plus one point per sub-cell: one dense cell.
         let mut pts: Vec<Point3<f64>> = (0..500).map(|i| Point3::new(0.1, 0.1, 0.1 + i as f64 * 1e-5)).collect();
         pts.extend((0..64).map(|s| Point3::new((s / 16) as f64 * 0.125 + 0.06, (s / 4 % 4) as f64 * 0.125 + 0.06, (s % 4) as f64 * 0.125 + 0.06)));
         let grid = NearGrid::new(&pts, 0.25).unwrap();

@@ -24,8 +24,8 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::cell_hash::{pack, unpack, CellHashBuilder, AXIS_MAX};
-use crate::error::{RegistrationError, Result};
+use super::cell_hash::{grid_bounds, pack, unpack, CellHashBuilder, AXIS_MAX};
+use crate::error::Result;
 use crate::normals::smallest_eigenvector;
 
 /// Fewest points a 3×3×3 block needs for its plane.
@@ -71,26 +71,9 @@ impl PlaneMap {
     /// Errors on a cell that is not a positive finite number, or so small that the cloud spans more
     /// than 2²¹ − 8 cells along an axis, and on clouds of 2³² points or more. An empty cloud gives an empty map.
     pub fn new(points: &[Point3<f64>], cell: f64) -> Result<Self> {
-        if !(cell.is_finite() && cell > 0.0) {
-            return Err(RegistrationError::InvalidParameter(format!("plane-map cell must be a positive number, got {cell}")));
-        }
-        if u32::try_from(points.len()).is_err() {
-            return Err(RegistrationError::InvalidInput(format!("{} points are more than one plane map takes (2^32)", points.len())));
-        }
-        let Some(first) = points.first() else {
+        let Some((min, _)) = grid_bounds(points, cell, 8, "plane-map cell")? else {
             return Ok(PlaneMap { cell, anchor: Vector3::zeros(), index: HashMap::default(), planes: Vec::new() });
         };
-        let (min, max) = points
-            .par_iter()
-            .fold(|| (first.coords, first.coords), |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)))
-            .reduce(|| (first.coords, first.coords), |a, b| (a.0.inf(&b.0), a.1.sup(&b.1)));
-        let span = ((max - min) / cell).max();
-        if !(span.is_finite() && span < (AXIS_MAX - 8) as f64) {
-            return Err(RegistrationError::InvalidParameter(format!(
-                "plane-map cell {cell} m is too small for a cloud {:.1} m across",
-                (max - min).max()
-            )));
-        }
         // Two cells of margin: every block neighbour keeps non-negative indices.
         let anchor = min - Vector3::repeat(2.0 * cell);
         let key_of = |p: &Point3<f64>| {
