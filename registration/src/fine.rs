@@ -5,7 +5,8 @@
 //! ever get one. Two fine targets, both used with **every source point** in the last stage:
 //! - [`FineTarget::Points`] — the target's points; the last schedule distance (½ voxel) moves
 //!   every source point. The coarse stages (4, 2, 1 voxel) align to the **downsampled target**
-//!   ([`Clouds::coarse`], one point per voxel with the normals the global stage computed): at those
+//!   ([`Clouds::coarse`], one point per voxel with the normals the global stage computed, when that
+//!   thins it at least [`COARSE_TARGET_MIN_THINNING`]×): at those
 //!   distances the full target only adds points to search (3DMatch's holds ~400 points within
 //!   0.2 m of a query; a Velodyne scan thousands near the car), not accuracy, which the last stage
 //!   on every point sets. The full target's searches go through grids built for the schedule's
@@ -81,6 +82,13 @@ pub struct Clouds<'a> {
     /// downsampled target with its normals (see the module docs); `None`: the target's points.
     pub coarse: Option<&'a PointTarget<'a>>,
 }
+
+/// How many times fewer points the downsampled target must hold than the full one for the coarse
+/// stages to use it ([`Clouds::coarse`]). Where the voxel is near the point spacing (the bunny: 361
+/// points, 0.5 cm voxel) downsampling leaves the cloud almost as it was and only moves points to
+/// voxel centroids: ICP's first stage there ran 30 unsettled iterations instead of 4, and ended
+/// 0.03° further from the truth.
+pub const COARSE_TARGET_MIN_THINNING: usize = 2;
 
 /// Grids over the target's points, one per distinct schedule distance (metres), for targets
 /// under [`PLANE_MAP_MIN_POINTS`] points: there each iteration's correspondence search costs a few

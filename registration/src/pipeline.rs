@@ -33,7 +33,7 @@ use crate::correspondence::matching::Gate;
 use crate::correspondence::{match_features, MatchParams};
 use crate::error::{RegistrationError, Result};
 use crate::features::{compute_fpfh, FpfhParams};
-use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse_while, run_fine, Clouds, Coarse, FineTarget};
+use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse_while, run_fine, Clouds, Coarse, FineTarget, COARSE_TARGET_MIN_THINNING};
 use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage, PointTarget, TargetNormals};
 use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, NormalParams, Orientation};
@@ -465,9 +465,11 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
     let icp_distances: Vec<f64> = settings.icp_distances_voxels.iter().map(|d| d * voxel).collect();
     let (coarse_distances, fine_distance) = icp_distances.split_at(icp_distances.len() - 1);
     // Fine registration against the target's points: the coarse stages run against the downsampled
-    // target (see `fine`), with the normals the global stage computed for it.
+    // target (see `fine`), with the normals the global stage computed for it, when downsampling
+    // thinned the target enough to matter.
     let (down_normals, down_grids);
-    let coarse = match map.is_none() && !coarse_distances.is_empty() {
+    let thinned = dst_down.len() * COARSE_TARGET_MIN_THINNING <= dst.len();
+    let coarse = match map.is_none() && !coarse_distances.is_empty() && thinned {
         true => {
             down_normals = dst_down_normals.take().unwrap_or_else(|| estimate_normals(&dst_down, &dst_down_tree, &np));
             down_grids = near_grids(&dst_down, coarse_distances)?;
