@@ -7,6 +7,8 @@
 //! one line per distinct input timestamp (or per tick of `--step`), written atomically.
 //! `--method homography` replaces ray marching by the paper's baseline: per camera, a ground-plane
 //! homography fitted to its correspondences that lie on the map's ground.
+//! Since the whole recording is at hand, each line's objects are smoothed with the frames of the
+//! next `--smoothing-lag` seconds too (default 2 s; 0 gives what the live server would have said).
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -65,6 +67,11 @@ pub struct Args {
     /// defaults rather than being scaled themselves.
     #[arg(long)]
     pub fusion_config: Option<PathBuf>,
+    /// Smooth each object's track with the frames after each line too, up to this many seconds
+    /// ahead (fixed-lag Rauch–Tung–Striebel over the fusion's filter states). 0: every line from
+    /// the frames up to its time only, as the live server reports it.
+    #[arg(long, default_value_t = 2.0)]
+    pub smoothing_lag: f64,
     /// Re-ordering window for frames out of time order, seconds.
     #[arg(long, default_value_t = 0.2)]
     pub latency: f64,
@@ -155,6 +162,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     if let Some(path) = &args.write_cameras {
         write_cameras(path, &cameras, &setups)?;
     }
+    config.smoothing_lag = match args.smoothing_lag {
+        0.0 => None,
+        lag if lag.is_finite() && lag > 0.0 => Some(lag),
+        lag => return Err(CliError::BadInput(format!("--smoothing-lag {lag} must be 0 (off) or a positive number of seconds"))),
+    };
     let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
     let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
 

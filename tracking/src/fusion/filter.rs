@@ -4,7 +4,9 @@
 //! separate horizontal and vertical spectral densities (people turn and stop in the plane, while
 //! their height only follows the terrain). Measurements are positions with their own covariance
 //! (each camera's back-projection gives one), so updates from several cameras at different times are
-//! simply sequential updates at their own timestamps.
+//! simply sequential updates at their own timestamps. [`CvFilter::smoothed_by`] is the
+//! Rauch–Tung–Striebel backward step over the same model, for offline runs that may use later
+//! measurements too ([`super::smoother`]).
 
 use nalgebra::{Matrix3, Matrix6, Matrix3x6, Point3, Vector3, Vector6};
 
@@ -15,6 +17,42 @@ pub struct CvFilter {
     pub t: f64,
     x: Vector6<f64>,
     p: Matrix6<f64>,
+}
+
+/// The process model between two states: white acceleration of spectral density `q_h` (horizontal)
+/// and `q_v` (vertical), m²/s³, and velocity decaying with time constant `velocity_tau` seconds
+/// (infinite: constant velocity).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Process {
+    /// Horizontal acceleration density, m²/s³.
+    pub q_h: f64,
+    /// Vertical acceleration density, m²/s³.
+    pub q_v: f64,
+    /// Velocity decay time constant, s.
+    pub velocity_tau: f64,
+}
+
+impl Process {
+    /// `F` and `Q` over `dt > 0` seconds.
+    fn transition(&self, dt: f64) -> (Matrix6<f64>, Matrix6<f64>) {
+        let tau = self.velocity_tau;
+        let decay = (-dt / tau).exp();
+        // Position integrates the decaying velocity exactly: ∫₀^dt e^{-s/τ} ds (= dt for τ = ∞).
+        let travel = if tau.is_finite() { -tau * (-dt / tau).exp_m1() } else { dt };
+        let mut f = Matrix6::identity();
+        for i in 0..3 {
+            f[(i, i + 3)] = travel;
+            f[(i + 3, i + 3)] = decay;
+        }
+        let mut q = Matrix6::zeros();
+        for (i, qs) in [(0, self.q_h), (1, self.q_h), (2, self.q_v)] {
+            q[(i, i)] = qs * dt.powi(3) / 3.0;
+            q[(i, i + 3)] = qs * dt.powi(2) / 2.0;
+            q[(i + 3, i)] = q[(i, i + 3)];
+            q[(i + 3, i + 3)] = qs * dt;
+        }
+        (f, q)
+    }
 }
 
 /// `H`: the position part of the state.
@@ -52,26 +90,39 @@ impl CvFilter {
     /// spectral density `q_h` (horizontal) and `q_v` (vertical), m²/s³, and velocity decaying with time
     /// constant `velocity_tau` seconds (coasting objects slow down instead of flying off).
     pub fn predicted(&self, t: f64, q_h: f64, q_v: f64, velocity_tau: f64) -> CvFilter {
+        self.predicted_by(t, &Process { q_h, q_v, velocity_tau })
+    }
+
+    /// [`CvFilter::predicted`] with the process model as one value.
+    pub fn predicted_by(&self, t: f64, process: &Process) -> CvFilter {
         let dt = t - self.t;
         if !(dt > 0.0) {
             return self.clone();
         }
-        let decay = (-dt / velocity_tau).exp();
-        // Position integrates the decaying velocity exactly: ∫₀^dt e^{-s/τ} ds (= dt for τ = ∞).
-        let travel = if velocity_tau.is_finite() { -velocity_tau * (-dt / velocity_tau).exp_m1() } else { dt };
-        let mut f = Matrix6::identity();
-        for i in 0..3 {
-            f[(i, i + 3)] = travel;
-            f[(i + 3, i + 3)] = decay;
-        }
-        let mut q = Matrix6::zeros();
-        for (i, qs) in [(0, q_h), (1, q_h), (2, q_v)] {
-            q[(i, i)] = qs * dt.powi(3) / 3.0;
-            q[(i, i + 3)] = qs * dt.powi(2) / 2.0;
-            q[(i + 3, i)] = q[(i, i + 3)];
-            q[(i + 3, i + 3)] = qs * dt;
-        }
+        let (f, q) = process.transition(dt);
         CvFilter { t, x: f * self.x, p: f * self.p * f.transpose() + q }
+    }
+
+    /// Rauch–Tung–Striebel backward step: this filtered state refined by `later`, the smoothed state
+    /// of the same object at a later time, which `process` predicted this state to. The prediction is
+    /// recomputed here, so the caller keeps only filtered states. `self` unchanged when `later` is
+    /// not later or the predicted covariance is singular.
+    pub fn smoothed_by(&self, later: &CvFilter, process: &Process) -> CvFilter {
+        let dt = later.t - self.t;
+        if !(dt > 0.0) {
+            // Same time (a late frame fused without prediction): the later state already holds
+            // every measurement this one does.
+            return CvFilter { t: self.t, ..later.clone() };
+        }
+        let (f, q) = process.transition(dt);
+        let prior_x = f * self.x;
+        let prior_p = f * self.p * f.transpose() + q;
+        let Some(chol) = prior_p.cholesky() else { return self.clone() };
+        // C = P Fᵀ (P⁻)⁻¹, computed as the solve (P⁻) Cᵀ = F P.
+        let c = chol.solve(&(f * self.p)).transpose();
+        let x = self.x + c * (later.x - prior_x);
+        let p = self.p + c * (later.p - prior_p) * c.transpose();
+        CvFilter { t: self.t, x, p: (p + p.transpose()) * 0.5 }
     }
 
     /// Squared Mahalanobis distance of a position measurement and `ln det` of the innovation
@@ -115,6 +166,44 @@ mod tests {
         let ahead = f.predicted(6.0, 0.5, 0.05, 1e9);
         assert!((ahead.position() - Point3::new(7.2, -3.0, 0.0)).norm() < 0.05);
         assert!(ahead.position_covariance()[(0, 0)] > f.position_covariance()[(0, 0)]);
+    }
+
+    #[test]
+    fn smoothing_without_process_noise_is_the_least_squares_line() {
+        // With Q = 0 the model is a straight line at constant velocity, so the smoothed state at
+        // every time must be the weighted least-squares line through all measurements (the prior
+        // from the first measurement is that measurement; the velocity prior is vague).
+        let r = Matrix3::from_diagonal(&Vector3::new(0.04, 0.09, 0.01));
+        let process = Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY };
+        let ts: Vec<f64> = (0..12).map(|k| 0.3 * k as f64 + if k % 3 == 0 { 0.05 } else { 0.0 }).collect();
+        let noise = [0.13, -0.2, 0.07, 0.31, -0.11, 0.02, -0.27, 0.18, 0.05, -0.09, 0.22, -0.15];
+        let z: Vec<Point3<f64>> = ts.iter().zip(noise).map(|(&t, e)| Point3::new(1.0 + 0.8 * t + e, -2.0 - 0.4 * t - 0.5 * e, 0.1 * t + 0.2 * e)).collect();
+        let mut filtered = vec![CvFilter::new(ts[0], &z[0], &r, 1e4)];
+        for k in 1..ts.len() {
+            let mut f = filtered[k - 1].predicted_by(ts[k], &process);
+            f.update(&z[k], &r);
+            filtered.push(f);
+        }
+        let mut smoothed = filtered.clone();
+        for k in (0..ts.len() - 1).rev() {
+            smoothed[k] = filtered[k].smoothed_by(&smoothed[k + 1], &process);
+        }
+        // Closed form per axis (equal weights within an axis): slope and intercept of the fit.
+        let n = ts.len() as f64;
+        let (mt, mtt) = (ts.iter().sum::<f64>() / n, ts.iter().map(|t| t * t).sum::<f64>() / n);
+        for axis in 0..3 {
+            let mz = z.iter().map(|p| p[axis]).sum::<f64>() / n;
+            let mtz = ts.iter().zip(&z).map(|(t, p)| t * p[axis]).sum::<f64>() / n;
+            let slope = (mtz - mt * mz) / (mtt - mt * mt);
+            for (k, s) in smoothed.iter().enumerate() {
+                let line = mz + slope * (ts[k] - mt);
+                assert!((s.position()[axis] - line).abs() < 1e-6, "axis {axis} step {k}: {} against {line}", s.position()[axis]);
+                assert!((s.velocity()[axis] - slope).abs() < 1e-6);
+            }
+        }
+        // The middle is known better after smoothing than the filter knew it then.
+        assert!(smoothed[5].position_covariance()[(0, 0)] < 0.5 * filtered[5].position_covariance()[(0, 0)]);
+        assert_eq!(smoothed.last(), filtered.last());
     }
 
     #[test]

@@ -18,6 +18,9 @@
 //!   `predicted`, and an object re-entering within `max_lost` seconds gets its id back when position,
 //!   time and appearance agree.
 //!
+//! Offline runs can also have every confirmed object's state recorded after each frame
+//! ([`Fusion::record_states`]) for a smoother that uses later frames too ([`smoother`]).
+//!
 //! Frames must come in time order (see [`sync`] for a bounded re-ordering buffer); a frame older
 //! than an object's state is fused without prediction.
 
@@ -26,6 +29,7 @@ pub mod binding;
 pub mod filter;
 pub mod merge;
 pub mod object;
+pub mod smoother;
 pub mod sync;
 pub mod triangulate;
 
@@ -37,7 +41,9 @@ use crate::backproject::GroundPoint;
 use crate::error::{Result, TrackingError};
 use crate::io::objects::method;
 use binding::Binding;
+use filter::Process;
 use object::{Family, Object};
+use smoother::FilterRecord;
 use triangulate::WeightedRay;
 
 /// Fusion parameters. `Default` gives the values below; [`FusionConfig::from_toml_over`] changes
@@ -271,13 +277,15 @@ pub struct Fusion {
     close: HashMap<(u64, u64), f64>,
     next_id: u64,
     stats: FusionStats,
+    /// Filtered states of confirmed objects after each frame, while recording.
+    records: Option<Vec<FilterRecord>>,
 }
 
 impl Fusion {
     /// An empty store.
     pub fn new(config: FusionConfig) -> Result<Fusion> {
         config.validate()?;
-        Ok(Fusion { config, objects: Vec::new(), bindings: HashMap::new(), distinct: Default::default(), close: HashMap::new(), next_id: 1, stats: FusionStats::default() })
+        Ok(Fusion { config, objects: Vec::new(), bindings: HashMap::new(), distinct: Default::default(), close: HashMap::new(), next_id: 1, stats: FusionStats::default(), records: None })
     }
 
     /// The configuration.
@@ -290,16 +298,34 @@ impl Fusion {
         self.stats
     }
 
+    /// Starts (or stops and discards) recording every confirmed object's filtered state after each
+    /// frame, for [`smoother::Chains`]; collect them with [`Fusion::take_records`].
+    pub fn record_states(&mut self, on: bool) {
+        self.records = on.then(Vec::new);
+    }
+
+    /// The states recorded since the last call (empty when not recording).
+    pub fn take_records(&mut self) -> Vec<FilterRecord> {
+        self.records.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// The process model that predicts object `o` to `t`: coasting objects slow down.
+    fn process(&self, o: &Object, t: f64) -> Process {
+        let cfg = &self.config;
+        let velocity_tau = if t - o.last_seen > cfg.coast_after { cfg.velocity_tau } else { f64::INFINITY };
+        let q_h = if o.family == Family::Person { cfg.person_accel } else { cfg.machine_accel };
+        Process { q_h, q_v: cfg.vertical_accel, velocity_tau }
+    }
+
     /// Fuses the observations of one camera frame taken at `t`.
     pub fn update(&mut self, camera: usize, t: f64, observations: &[Observation]) {
         if !t.is_finite() {
             return;
         }
         let cfg = self.config;
-        for o in &mut self.objects {
-            let tau = if t - o.last_seen > cfg.coast_after { cfg.velocity_tau } else { f64::INFINITY };
-            let q = if o.family == Family::Person { cfg.person_accel } else { cfg.machine_accel };
-            o.filter = o.filter.predicted(t, q, cfg.vertical_accel, tau);
+        let processes: Vec<(u64, Process)> = self.objects.iter().map(|o| (o.id, self.process(o, t))).collect();
+        for (o, (_, process)) in self.objects.iter_mut().zip(&processes) {
+            o.filter = o.filter.predicted_by(t, process);
         }
         let valid: Vec<&Observation> = observations.iter().filter(|o| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite())).collect();
         let matches = associate::associate(&cfg, &self.objects, &self.bindings, camera, t, &valid);
@@ -340,6 +366,14 @@ impl Fusion {
         }
         self.expire(t);
         merge::merge_duplicates(self, t);
+        if let Some(records) = &mut self.records {
+            let process_of: HashMap<u64, Process> = processes.into_iter().collect();
+            for o in self.objects.iter().filter(|o| o.confirmed) {
+                // An object born in this frame has no earlier state: its model is never used.
+                let process = process_of.get(&o.id).copied().unwrap_or(Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY });
+                records.push(FilterRecord { id: o.id, filter: o.filter.clone(), process });
+            }
+        }
     }
 
     fn bind(&mut self, camera: usize, track: u64, object: u64) {
@@ -438,9 +472,7 @@ impl Fusion {
             .iter()
             .filter(|o| o.confirmed && t - o.last_seen <= cfg.report_coast)
             .map(|o| {
-                let tau = if t - o.last_seen > cfg.coast_after { cfg.velocity_tau } else { f64::INFINITY };
-                let q = if o.family == Family::Person { cfg.person_accel } else { cfg.machine_accel };
-                let f = o.filter.predicted(t, q, cfg.vertical_accel, tau);
+                let f = o.filter.predicted_by(t, &self.process(o, t));
                 let predicted = t - o.last_seen > cfg.predicted_after;
                 ObjectEstimate {
                     id: o.id,

@@ -9,6 +9,7 @@
 pub mod frame_rate;
 pub mod refine;
 pub mod sightings;
+pub mod smoothing;
 
 use std::sync::Arc;
 
@@ -155,6 +156,7 @@ pub struct SitePipeline {
     tracker: TrackerConfig,
     fps: f64,
     feet: Option<Vec<FootRecord>>,
+    smoother: Option<smoothing::StepSmoother>,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -179,6 +181,10 @@ pub struct PipelineConfig {
     pub in_order_cameras: bool,
     /// Output cadence.
     pub cadence: Cadence,
+    /// Offline: hold each step this many seconds and give its objects the states smoothed with the
+    /// frames after it too ([`smoothing`]). `None` (the default, and what a live site needs): each
+    /// step as soon as it is complete, from the frames up to it.
+    pub smoothing_lag: Option<f64>,
 }
 
 impl PipelineConfig {
@@ -193,6 +199,7 @@ impl PipelineConfig {
             latency: 0.2,
             in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
+            smoothing_lag: None,
         }
     }
 }
@@ -211,6 +218,11 @@ impl SitePipeline {
             && !(s.is_finite() && s > 0.0)
         {
             return Err(TrackingError::Input(format!("fixed step {s} must be a positive number of seconds")));
+        }
+        if let Some(lag) = config.smoothing_lag
+            && !(lag.is_finite() && lag > 0.0)
+        {
+            return Err(TrackingError::Input(format!("smoothing lag {lag} must be a positive number of seconds")));
         }
         match config.method {
             Method::Raymarch if map.is_none() => {
@@ -236,12 +248,14 @@ impl SitePipeline {
                 Ok(CameraStage { tracker, setup, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None })
             })
             .collect::<Result<Vec<_>>>()?;
+        let mut fusion = Fusion::new(config.fusion)?;
+        fusion.record_states(config.smoothing_lag.is_some());
         Ok(SitePipeline {
             cameras: stages,
             map,
             method: config.method,
             backproject: config.backproject,
-            fusion: Fusion::new(config.fusion)?,
+            fusion,
             buffer: ReorderBuffer::new(config.latency),
             in_order_cameras: config.in_order_cameras,
             cadence: config.cadence,
@@ -252,6 +266,7 @@ impl SitePipeline {
             tracker: config.tracker,
             fps: config.fps,
             feet: None,
+            smoother: config.smoothing_lag.map(smoothing::StepSmoother::new),
         })
     }
 
@@ -367,7 +382,10 @@ impl SitePipeline {
             // before it are final now, without waiting for a frame after them.
             self.ticks_before(s, self.buffer.released_through(), &mut steps);
         }
-        Ok(steps)
+        Ok(match &mut self.smoother {
+            Some(smoother) => smoother.push(self.fusion.take_records(), steps),
+            None => steps,
+        })
     }
 
     /// End of input, or a pause in it (a live site whose cameras went quiet): releases and processes
@@ -381,7 +399,10 @@ impl SitePipeline {
         if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
             steps.push(self.step(t));
         }
-        Ok(steps)
+        Ok(match &mut self.smoother {
+            Some(smoother) => smoother.finish(self.fusion.take_records(), steps),
+            None => steps,
+        })
     }
 
     /// The objects present at `t`; a predicted object (no camera saw it lately) is kept on the
