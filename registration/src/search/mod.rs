@@ -11,16 +11,23 @@
 //! - [`NearGrid`]: a hashed voxel grid answering "nearest point within r" for an r known when it is
 //!   built (cells of 2 r, at most 8 lookups); ICP's correspondence search on clouds small enough to
 //!   hold one grid per schedule distance, where the k-d tree's bounded query dominated the run.
+//! - [`ColumnGrid`]: vertical columns of a horizontal grid, each sorted by height; every point within
+//!   a radius by a few binary searches and contiguous scans. Behind [`Neighbourhoods`], the nearest
+//!   points within a radius of every point of a cloud, searched once for both normals and FPFH.
 //! - [`feature_knn`]: exact k-nearest FPFH descriptors by blocked brute force (a GEMM), which
 //!   beats a k-d tree in 33 dimensions.
 
 pub mod cell_hash;
+mod column_grid;
 mod feature_knn;
 mod kdtree;
 mod near_grid;
+mod neighbourhoods;
 mod plane_map;
 
+pub use column_grid::ColumnGrid;
 pub use feature_knn::{feature_knn, feature_nn_both};
 pub use kdtree::{KdTree, Neighbour};
 pub use near_grid::NearGrid;
+pub use neighbourhoods::Neighbourhoods;
 pub use plane_map::{Plane, PlaneMap, PlaneMatch, MIN_BLOCK_POINTS};
