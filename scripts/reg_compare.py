@@ -10,7 +10,8 @@ composed back in.
 Our side: `sitetwin register SRC TGT --voxel v --json` (+ `--init`, `--prior-rot-deg 10.5
 --prior-trans-m 5.5` for the perturbed start: a GPS-sized error of 10° yaw, 2° tilt, 5 m).
 Loading is excluded on both sides. A status marked `*` came from our coarse-to-fine fallback. Stage groups compared: voxel, normals, fpfh, ransac (feature
-matching + RANSAC), icp (full-cloud normals + ICP), total.
+matching + RANSAC), icp (full-cloud normals + ICP), total; our shared neighbour search counts
+as fpfh.
 """
 import argparse
 import json
@@ -109,7 +110,9 @@ def ours(binary, src_path, tgt_path, v, init, prior):
     if p.returncode not in (0, 3):
         raise RuntimeError(f"sitetwin register failed ({p.returncode}): {p.stderr.strip()}")
     out = json.loads(p.stdout)
-    group = {"prepare": "voxel", "voxel": "voxel", "normals": "normals", "fpfh": "fpfh", "match": "ransac",
+    # `neighbours` is the one search at the FPFH radius that our normals and FPFH share: counted with
+    # fpfh, whose search it is (Open3D's normals do their own, smaller one).
+    group = {"prepare": "voxel", "voxel": "voxel", "neighbours": "fpfh", "normals": "normals", "fpfh": "fpfh", "match": "ransac",
              "ransac": "ransac", "icp_normals": "icp", "icp": "icp", "evaluate": "icp"}
     t = {g: 0.0 for g in ("voxel", "normals", "fpfh", "ransac", "icp")}
     for s in out["stages"]:

@@ -16,7 +16,8 @@ use std::sync::OnceLock;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
-use crate::search::KdTree;
+use crate::error::{RegistrationError, Result};
+use crate::search::{KdTree, Neighbour, Neighbourhoods};
 
 /// Where normals are made to face.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,6 +52,30 @@ impl Default for NormalParams {
 pub fn estimate_normals(points: &[Point3<f64>], tree: &KdTree, params: &NormalParams) -> Vec<Vector3<f64>> {
     let viewpoint = viewpoint(points, params);
     points.par_iter().map(|p| normal_at(points, tree, params, viewpoint, p)).collect()
+}
+
+/// The normals of [`estimate_normals`], each point's neighbours taken from `neighbourhoods` (searched
+/// over the same `points`) instead of a search of its own.
+///
+/// Errors when `neighbourhoods` do not cover the normal's radius and neighbour count, or were not
+/// searched over as many points.
+pub fn estimate_normals_with(points: &[Point3<f64>], neighbourhoods: &Neighbourhoods, params: &NormalParams) -> Result<Vec<Vector3<f64>>> {
+    let k = params.max_nn.max(3);
+    if !neighbourhoods.covers(params.radius, k) || neighbourhoods.len() != points.len() {
+        return Err(RegistrationError::InvalidParameter(format!(
+            "neighbourhoods of {} points within {} m (≤ {}) cannot give normals of {} points within {} m (≤ {k})",
+            neighbourhoods.len(),
+            neighbourhoods.radius(),
+            neighbourhoods.max_nn(),
+            points.len(),
+            params.radius
+        )));
+    }
+    let viewpoint = viewpoint(points, params);
+    Ok((0..points.len())
+        .into_par_iter()
+        .map_init(Vec::new, |scratch, i| oriented_normal(points, neighbourhoods.nearest(i, k, params.radius, scratch), viewpoint, &points[i]))
+        .collect())
 }
 
 /// Normals computed on first use, each exactly as [`estimate_normals`] computes it.
@@ -106,7 +131,13 @@ fn viewpoint(points: &[Point3<f64>], params: &NormalParams) -> Option<Point3<f64
 
 #[inline]
 fn normal_at(points: &[Point3<f64>], tree: &KdTree, params: &NormalParams, viewpoint: Option<Point3<f64>>, p: &Point3<f64>) -> Vector3<f64> {
-    let nb = tree.knn_within(p, params.max_nn.max(3), params.radius);
+    oriented_normal(points, &tree.knn_within(p, params.max_nn.max(3), params.radius), viewpoint, p)
+}
+
+/// The PCA normal of `p` from its neighbours `nb` (itself included), facing `viewpoint`; zero with
+/// under three neighbours or a degenerate neighbourhood.
+#[inline]
+fn oriented_normal(points: &[Point3<f64>], nb: &[Neighbour], viewpoint: Option<Point3<f64>>, p: &Point3<f64>) -> Vector3<f64> {
     if nb.len() < 3 {
         return Vector3::zeros();
     }

@@ -6,11 +6,13 @@
 //!    later computation works on small numbers; UTM and ECEF inputs lose nothing.
 //! 2. **voxel** — centroid per voxel ([`crate::voxel`]); the voxel is fixed or chosen by
 //!    [`auto_voxel`].
-//! 3. **normals** — PCA over ≤30 neighbours within 2 voxels ([`crate::normals`]).
-//! 4. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
-//! 5. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
-//! 6. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
-//! 7. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
+//! 3. **neighbours** — one search per downsampled cloud, ≤100 neighbours within 5 voxels, whose
+//!    prefixes both next stages use ([`crate::search::Neighbourhoods`]).
+//! 4. **normals** — PCA over ≤30 neighbours within 2 voxels ([`crate::normals`]).
+//! 5. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
+//! 6. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
+//! 7. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
+//! 8. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
 //!    schedule and targets in [`crate::fine`]): the coarse stages move the downsampled source against
 //!    the downsampled target (the full target's points when fine registration uses a plane map);
 //!    fine registration then moves **every source point**, against the target's points at ½ voxel
@@ -18,7 +20,7 @@
 //!    0.3 and 0.15 m ([`FineTarget::PlaneMap`], cells ≤ 0.1 m). If global registration found
 //!    nothing, or its ICP ends worse than ICP from the initial transform, the better of the two is
 //!    kept.
-//! 8. **evaluate** — fitness and inlier RMSE of the full source at each threshold
+//! 9. **evaluate** — fitness and inlier RMSE of the full source at each threshold
 //!    ([`crate::metrics`]), then the verdict ([`Convergence`]).
 //!
 //! The settings follow Open3D's tutorial pipeline (voxel multiples 2, 5, 1.5), so the comparison
@@ -36,11 +38,11 @@ use crate::features::{compute_fpfh, FpfhParams};
 use crate::fine::{lazy_normals, near_grids, run as run_icp, run_coarse_while, run_fine, Clouds, Coarse, FineTarget, COARSE_TARGET_MIN_THINNING};
 use crate::icp::{ConvergenceCriteria, IcpMethod, IcpParams, IcpResult, IcpStage, PointTarget, TargetNormals};
 use crate::metrics::{evaluate_thresholds, Evaluation};
-use crate::normals::{estimate_normals, NormalParams, Orientation};
+use crate::normals::{estimate_normals, estimate_normals_with, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
 use crate::ransac::{ransac, PriorCheck, RansacParams};
 use crate::robust_kernel::RobustKernel;
-use crate::search::{KdTree, PlaneMap};
+use crate::search::{KdTree, Neighbourhoods, PlaneMap};
 use crate::voxel::voxel_downsample;
 
 /// The voxel size: fixed, or chosen from the clouds.
@@ -201,7 +203,8 @@ impl Convergence {
 /// Time and size of one stage.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StageReport {
-    /// Stage name (`prepare`, `voxel`, `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (the fine
+    /// Stage name (`prepare`, `voxel`, `neighbours` (the one search of the downsampled clouds that
+    /// normals and FPFH share), `normals`, `fpfh`, `match`, `ransac`, `icp_normals` (the fine
     /// target: the full target's k-d tree, and its plane map when fine registration uses one; the
     /// normals of target points are computed inside `icp`, as ICP first needs them), `icp`,
     /// `evaluate`).
@@ -356,6 +359,7 @@ fn coarse_name(name: &'static str) -> &'static str {
     match name {
         "prepare" => "coarse_prepare",
         "voxel" => "coarse_voxel",
+        "neighbours" => "coarse_neighbours",
         "normals" => "coarse_normals",
         "fpfh" => "coarse_fpfh",
         "match" => "coarse_match",
@@ -410,16 +414,22 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
     let mut global = None;
     let mut global_t = None;
     if settings.global {
-        progress("normals", 0.1);
-        let src_down_tree = KdTree::new(&src_down);
-        let src_n = estimate_normals(&src_down, &src_down_tree, &np);
-        let dst_n = estimate_normals(&dst_down, &dst_down_tree, &np);
+        // One neighbour search per cloud serves both normals and FPFH (see `search::Neighbourhoods`).
+        progress("neighbours", 0.1);
+        let fp = FpfhParams { radius: settings.fpfh_radius_voxels * voxel, max_nn: 100 };
+        let (radius, max_nn) = (np.radius.max(fp.radius), np.max_nn.max(3).max(fp.max_nn));
+        let src_nb = Neighbourhoods::new(&src_down, radius, max_nn)?;
+        let dst_nb = Neighbourhoods::new(&dst_down, radius, max_nn)?;
+        lap("neighbours", [src_down.len(), dst_down.len()], &mut stages);
+
+        progress("normals", 0.15);
+        let src_n = estimate_normals_with(&src_down, &src_nb, &np)?;
+        let dst_n = estimate_normals_with(&dst_down, &dst_nb, &np)?;
         lap("normals", [src_down.len(), dst_down.len()], &mut stages);
 
         progress("fpfh", 0.2);
-        let fp = FpfhParams { radius: settings.fpfh_radius_voxels * voxel, max_nn: 100 };
-        let src_f = compute_fpfh(&src_down, &src_n, &src_down_tree, &fp);
-        let dst_f = compute_fpfh(&dst_down, &dst_n, &dst_down_tree, &fp);
+        let src_f = compute_fpfh(&src_down, &src_n, &src_nb, &fp)?;
+        let dst_f = compute_fpfh(&dst_down, &dst_n, &dst_nb, &fp)?;
         lap("fpfh", [src_down.len(), dst_down.len()], &mut stages);
 
         progress("match", 0.35);

@@ -3,7 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 use sitetwin_registration::features::{compute_fpfh, FpfhParams};
-use sitetwin_registration::search::KdTree;
+use sitetwin_registration::search::{KdTree, Neighbourhoods};
 
 #[test]
 fn fpfh_matches_open3d() {
@@ -17,14 +17,20 @@ fn fpfh_matches_open3d() {
         want.push(v[6..].to_vec());
     }
     assert_eq!(pts.len(), 120);
-    let tree = KdTree::new(&pts);
-    let got = compute_fpfh(&pts, &nrm, &tree, &FpfhParams { radius: 0.45, max_nn: 30 });
-    let mut worst = 0.0f64;
-    for (g, w) in got.iter().zip(&want) {
-        for (a, b) in g.iter().zip(w) {
-            worst = worst.max((*a as f64 - b).abs());
+    let params = FpfhParams { radius: 0.45, max_nn: 30 };
+    // Neighbours from the column grid (the pipeline's search) and from the k-d tree.
+    let grid = Neighbourhoods::new(&pts, params.radius, params.max_nn).unwrap();
+    let tree = Neighbourhoods::from_tree(&pts, &KdTree::new(&pts), params.radius, params.max_nn);
+    for (search, neighbourhoods) in [("grid", grid), ("tree", tree)] {
+        let got = compute_fpfh(&pts, &nrm, &neighbourhoods, &params).unwrap();
+        assert_eq!(got.len(), want.len());
+        let mut worst = 0.0f64;
+        for (g, w) in got.iter().zip(&want) {
+            for (a, b) in g.iter().zip(w) {
+                worst = worst.max((*a as f64 - b).abs());
+            }
         }
+        // Open3D prints 6 significant digits; bins are in [0, 200].
+        assert!(worst < 1e-3, "{search}: largest bin difference from Open3D: {worst}");
     }
-    // Open3D prints 6 significant digits; bins are in [0, 200].
-    assert!(worst < 1e-3, "largest bin difference from Open3D: {worst}");
 }

@@ -19,7 +19,8 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
 use super::{Fpfh, FPFH_BINS};
-use crate::search::KdTree;
+use crate::error::{RegistrationError, Result};
+use crate::search::{Neighbour, Neighbourhoods};
 
 /// Neighbourhood of the FPFH.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,80 +37,98 @@ impl Default for FpfhParams {
     }
 }
 
-/// FPFH descriptors of every point; `tree` must be built over `points`. Points with no neighbour
-/// other than themselves get the all-zero descriptor, as in Open3D.
-pub fn compute_fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, params: &FpfhParams) -> Vec<Fpfh> {
-    let neighbourhoods: Vec<Vec<(usize, f64)>> = points
-        .par_iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let mut nb = tree.knn_within(p, params.max_nn, params.radius);
-            // Open3D skips the first result as "the point itself"; we drop the point by index, which is
-            // the same unless duplicates tie at distance 0.
-            if let Some(pos) = nb.iter().position(|n| n.index == i) {
-                nb.remove(pos);
-            } else {
-                nb.pop();
-            }
-            nb.into_iter().map(|n| (n.index, n.dist_sq)).collect()
-        })
-        .collect();
+/// FPFH descriptors of every point, each point's `max_nn` nearest within `radius` taken from
+/// `neighbourhoods` (searched over the same `points`). Points with no neighbour other than
+/// themselves get the all-zero descriptor, as in Open3D.
+///
+/// Errors when `neighbourhoods` do not cover `params`, or `normals` or `neighbourhoods` do not have
+/// one entry per point.
+pub fn compute_fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], neighbourhoods: &Neighbourhoods, params: &FpfhParams) -> Result<Vec<Fpfh>> {
+    if !neighbourhoods.covers(params.radius, params.max_nn) || neighbourhoods.len() != points.len() || normals.len() != points.len() {
+        return Err(RegistrationError::InvalidParameter(format!(
+            "FPFH of {} points ({} normals) within {} m (≤ {}) from neighbourhoods of {} points within {} m (≤ {})",
+            points.len(),
+            normals.len(),
+            params.radius,
+            params.max_nn,
+            neighbourhoods.len(),
+            neighbourhoods.radius(),
+            neighbourhoods.max_nn()
+        )));
+    }
+    let (k, radius) = (params.max_nn, params.radius);
     let spfh: Vec<[f64; FPFH_BINS]> = (0..points.len())
         .into_par_iter()
-        .map(|i| {
-            let mut h = [0.0; FPFH_BINS];
-            let nb = &neighbourhoods[i];
-            if nb.is_empty() {
-                return h;
-            }
-            let incr = 100.0 / nb.len() as f64;
-            for &(j, _) in nb {
+        .with_min_len(PARALLEL_CHUNK)
+        .map_init(Vec::new, |scratch, i| {
+            // Bin counts, scaled once: each pair adds 100 / (its number of pairs) to three bins.
+            let mut counts = [0u32; FPFH_BINS];
+            let mut pairs = 0usize;
+            for n in others(neighbourhoods.nearest(i, k, radius, scratch), i) {
+                let j = n.index;
                 let f = pair_features(&points[i], &normals[i], &points[j], &normals[j]);
-                h[bin(f[0] + PI, 2.0 * PI)] += incr;
-                h[11 + bin(f[1] + 1.0, 2.0)] += incr;
-                h[22 + bin(f[2] + 1.0, 2.0)] += incr;
+                counts[bin(f[0] + PI, 2.0 * PI)] += 1;
+                counts[11 + bin(f[1] + 1.0, 2.0)] += 1;
+                counts[22 + bin(f[2] + 1.0, 2.0)] += 1;
+                pairs += 1;
             }
-            h
+            let incr = if pairs == 0 { 0.0 } else { 100.0 / pairs as f64 };
+            counts.map(|c| c as f64 * incr)
         })
         .collect();
-    (0..points.len())
+    Ok((0..points.len())
         .into_par_iter()
-        .map(|i| {
+        .with_min_len(PARALLEL_CHUNK)
+        .map_init(Vec::new, |scratch, i| {
             let mut out = [0.0f32; FPFH_BINS];
-            let nb = &neighbourhoods[i];
-            if nb.is_empty() {
-                return out;
-            }
             let mut acc = [0.0f64; FPFH_BINS];
-            let mut sum = [0.0f64; 3];
-            for &(j, d2) in nb {
-                if d2 == 0.0 {
+            let mut any = false;
+            for n in others(neighbourhoods.nearest(i, k, radius, scratch), i) {
+                any = true;
+                if n.dist_sq == 0.0 {
                     continue;
                 }
-                for b in 0..FPFH_BINS {
-                    let v = spfh[j][b] / d2;
-                    sum[b / 11] += v;
-                    acc[b] += v;
+                let w = 1.0 / n.dist_sq;
+                for (a, s) in acc.iter_mut().zip(&spfh[n.index]) {
+                    *a += s * w;
                 }
             }
-            for s in &mut sum {
-                if *s != 0.0 {
-                    *s = 100.0 / *s;
-                }
+            if !any {
+                return out;
             }
-            for b in 0..FPFH_BINS {
-                out[b] = (acc[b] * sum[b / 11] + spfh[i][b]) as f32;
+            for block in 0..3 {
+                let b = block * 11..(block + 1) * 11;
+                let sum: f64 = acc[b.clone()].iter().sum();
+                let scale = if sum != 0.0 { 100.0 / sum } else { 0.0 };
+                for x in b {
+                    out[x] = (acc[x] * scale + spfh[i][x]) as f32;
+                }
             }
             out
         })
-        .collect()
+        .collect())
 }
 
-/// Bin of `x` in [0, range) split into 11, clamped to the end bins.
+/// Fewest points a parallel job gets.
+const PARALLEL_CHUNK: usize = 64;
+
+/// The neighbours of point `i` in its list `nb`, without `i` itself. Open3D skips its nearest
+/// result as "the point itself"; we drop the point by index, which is the same unless copies tie at
+/// distance 0 (and drop the farthest, as Open3D in effect does, when the point is not in its own
+/// list: more copies of it than the list holds, all at distance 0).
+#[inline]
+fn others(nb: &[Neighbour], i: usize) -> impl Iterator<Item = &Neighbour> {
+    let farthest = || (0..nb.len()).max_by(|&a, &b| nb[a].dist_sq.total_cmp(&nb[b].dist_sq).then(nb[a].index.cmp(&nb[b].index)));
+    let skip = nb.iter().position(|n| n.index == i).or_else(farthest).unwrap_or(0);
+    nb.iter().enumerate().filter(move |&(s, _)| s != skip).map(|(_, n)| n)
+}
+
+/// Bin of `x` in [0, range) split into 11, clamped to the end bins (NaN to the first, as Open3D's
+/// `floor` then `int` cast). The saturating cast truncates, which is the floor for x ≥ 0 and clamps
+/// below 0 to bin 0 like the floor would (`floor` is a library call on the baseline x86-64 target).
 #[inline]
 fn bin(x: f64, range: f64) -> usize {
-    let b = (11.0 * x / range).floor();
-    if b < 0.0 { 0 } else if b >= 11.0 { 10 } else { b as usize }
+    ((11.0 * x / range) as usize).min(10)
 }
 
 /// Open3D's pair features (α, φ, θ, distance); all zero for coincident points or a degenerate frame.
@@ -121,7 +140,9 @@ pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: 
     }
     let a1 = n1.dot(&d) / dist;
     let a2 = n2.dot(&d) / dist;
-    let (u, nt, theta) = if a1.abs().acos() > a2.abs().acos() {
+    // Open3D swaps when acos(|a1|) > acos(|a2|). acos is decreasing, so that is |a1| < |a2|, and
+    // never when rounding puts |a2| past 1 (acos gives NaN there; NaN compares false).
+    let (u, nt, theta) = if a1.abs() < a2.abs() && a2.abs() <= 1.0 {
         d = -d;
         (n2, n1, -a2)
     } else {
@@ -153,13 +174,14 @@ mod tests {
                 pts.push(Point3::new(x, y, (x * 3.0).sin() * 0.2 + y * y * 0.3));
             }
         }
-        let tree = KdTree::new(&pts);
+        let tree = crate::search::KdTree::new(&pts);
         let normals = crate::normals::estimate_normals(
             &pts,
             &tree,
             &crate::normals::NormalParams { radius: 0.25, ..Default::default() },
         );
-        let f = compute_fpfh(&pts, &normals, &tree, &FpfhParams { radius: 0.3, max_nn: 100 });
+        let params = FpfhParams { radius: 0.3, max_nn: 100 };
+        let f = compute_fpfh(&pts, &normals, &Neighbourhoods::new(&pts, 0.3, 100).unwrap(), &params).unwrap();
         for d in &f {
             for b in 0..3 {
                 let s: f32 = d[b * 11..(b + 1) * 11].iter().sum();
