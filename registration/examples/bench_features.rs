@@ -1,7 +1,8 @@
 //! Times the global stage's feature work on a shared registration pair: the shared neighbour search
 //! (column grid, and the k-d tree for comparison), normals and FPFH, each the median of `--runs`
-//! runs (default 15) on both downsampled clouds. CPU-bound and parallel: `RAYON_NUM_THREADS=1`
-//! gives per-core figures, which a busy machine disturbs less.
+//! runs (default 15) on both downsampled clouds, and the process's CPU seconds per run (from
+//! /proc/self/stat, summed over all runs): on a machine busy with other work the CPU time moves
+//! much less than the wall time. `RAYON_NUM_THREADS=1` gives per-core figures.
 //!
 //! `cargo run --release -p sitetwin-registration --example bench_features -- --pair 3dmatch_indoor --voxel 0.05`
 #[path = "../tests/common/mod.rs"]
@@ -19,8 +20,18 @@ fn arg(name: &str, default: &str) -> String {
     args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned()).unwrap_or_else(|| default.to_string())
 }
 
-/// Median seconds of `runs` calls of `f`.
-fn median(runs: usize, mut f: impl FnMut()) -> f64 {
+/// User + system CPU seconds of this process so far (NaN where /proc is not readable).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the parenthesised command name; utime and stime are the 12th and 13th of them.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<f64> = rest.split_whitespace().skip(11).take(2).filter_map(|x| x.parse().ok()).collect();
+    if f.len() == 2 { (f[0] + f[1]) / 100.0 } else { f64::NAN }
+}
+
+/// Median wall seconds of `runs` calls of `f`, and CPU seconds per call.
+fn median(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let cpu = cpu_seconds();
     let mut t: Vec<f64> = (0..runs)
         .map(|_| {
             let s = Instant::now();
@@ -29,7 +40,7 @@ fn median(runs: usize, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    (t[t.len() / 2], (cpu_seconds() - cpu) / runs as f64)
 }
 
 fn main() {
@@ -64,13 +75,8 @@ fn main() {
             std::hint::black_box(compute_fpfh(c, n, nb, &fp).expect("fpfh"));
         }
     });
-    println!(
-        "{name} voxel {voxel}: {} + {} points, {pairs} pairs; median of {runs}: search grid {:.4} s (tree {:.4} s), normals {:.4} s, fpfh {:.4} s",
-        clouds[0].len(),
-        clouds[1].len(),
-        grid,
-        tree,
-        nrm,
-        fpfh
-    );
+    println!("{name} voxel {voxel}: {} + {} points, {pairs} pairs; wall median of {runs} / CPU per run, seconds:", clouds[0].len(), clouds[1].len());
+    for (stage, (wall, cpu)) in [("search (grid)", grid), ("search (k-d tree)", tree), ("normals", nrm), ("fpfh", fpfh)] {
+        println!("  {stage:18} {wall:.4} / {cpu:.4}");
+    }
 }

@@ -65,11 +65,9 @@ pub fn compute_fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], neighbourh
             let mut counts = [0u32; FPFH_BINS];
             let mut pairs = 0usize;
             for n in others(neighbourhoods.nearest(i, k, radius, scratch), i) {
-                let j = n.index;
-                let f = pair_features(&points[i], &normals[i], &points[j], &normals[j]);
-                counts[bin(f[0] + PI, 2.0 * PI)] += 1;
-                counts[11 + bin(f[1] + 1.0, 2.0)] += 1;
-                counts[22 + bin(f[2] + 1.0, 2.0)] += 1;
+                for b in pair_bins(&points[i], &normals[i], &points[n.index], &normals[n.index]) {
+                    counts[b] += 1;
+                }
                 pairs += 1;
             }
             let incr = if pairs == 0 { 0.0 } else { 100.0 / pairs as f64 };
@@ -80,7 +78,6 @@ pub fn compute_fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], neighbourh
         .into_par_iter()
         .with_min_len(PARALLEL_CHUNK)
         .map_init(Vec::new, |scratch, i| {
-            let mut out = [0.0f32; FPFH_BINS];
             let mut acc = [0.0f64; FPFH_BINS];
             let mut any = false;
             for n in others(neighbourhoods.nearest(i, k, radius, scratch), i) {
@@ -94,14 +91,15 @@ pub fn compute_fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], neighbourh
                 }
             }
             if !any {
-                return out;
+                return [0.0f32; FPFH_BINS];
             }
-            for block in 0..3 {
-                let b = block * 11..(block + 1) * 11;
-                let sum: f64 = acc[b.clone()].iter().sum();
+            // Each block of the weighted sum renormalised to 100, plus the point's own SPFH.
+            let mut out = [0.0f32; FPFH_BINS];
+            for (o, (a, s)) in out.chunks_exact_mut(11).zip(acc.chunks_exact(11).zip(spfh[i].chunks_exact(11))) {
+                let sum: f64 = a.iter().sum();
                 let scale = if sum != 0.0 { 100.0 / sum } else { 0.0 };
-                for x in b {
-                    out[x] = (acc[x] * scale + spfh[i][x]) as f32;
+                for (o, (a, s)) in o.iter_mut().zip(a.iter().zip(s)) {
+                    *o = (a * scale + s) as f32;
                 }
             }
             out
@@ -133,10 +131,38 @@ fn bin(x: f64, range: f64) -> usize {
 
 /// Open3D's pair features (α, φ, θ, distance); all zero for coincident points or a degenerate frame.
 pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: &Vector3<f64>) -> [f64; 4] {
+    match darboux(p1, n1, p2, n2) {
+        Some(f) => [f.alpha_y.atan2(f.alpha_x), f.phi, f.theta, f.dist],
+        None => [0.0; 4],
+    }
+}
+
+/// The three histogram bins (α, φ, θ) of a pair's features, as [`pair_features`] then binning
+/// would give, without the `atan2`.
+#[inline]
+fn pair_bins(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: &Vector3<f64>) -> [usize; 3] {
+    match darboux(p1, n1, p2, n2) {
+        Some(f) => [alpha_bin(f.alpha_x, f.alpha_y), 11 + bin(f.phi + 1.0, 2.0), 22 + bin(f.theta + 1.0, 2.0)],
+        None => [bin(PI, 2.0 * PI), 11 + bin(1.0, 2.0), 22 + bin(1.0, 2.0)],
+    }
+}
+
+/// A pair's features before the angle α = atan2(`alpha_y`, `alpha_x`) is taken.
+struct Darboux {
+    alpha_x: f64,
+    alpha_y: f64,
+    phi: f64,
+    theta: f64,
+    dist: f64,
+}
+
+/// Open3D's `ComputePairFeatures` up to α's `atan2`; `None` where it returns all zeros.
+#[inline]
+fn darboux(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: &Vector3<f64>) -> Option<Darboux> {
     let mut d = p2 - p1;
     let dist = d.norm();
     if dist == 0.0 {
-        return [0.0; 4];
+        return None;
     }
     let a1 = n1.dot(&d) / dist;
     let a2 = n2.dot(&d) / dist;
@@ -151,18 +177,71 @@ pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: 
     let v = d.cross(u);
     let vn = v.norm();
     if vn == 0.0 {
-        return [0.0; 4];
+        return None;
     }
     let v = v / vn;
     let w = u.cross(&v);
-    let phi = v.dot(nt);
-    let alpha = w.dot(nt).atan2(u.dot(nt));
-    [alpha, phi, theta, dist]
+    Some(Darboux { alpha_x: u.dot(nt), alpha_y: w.dot(nt), phi: v.dot(nt), theta, dist })
+}
+
+/// (cos γ, sin γ) of γ = π/11, 3π/11, …, 9π/11: α's bin edges are ±γ (bin b of α + π ∈ [0, 2π)
+/// starts at α = −π + 2πb/11).
+const EDGES: [(f64, f64); 5] = [
+    (0.9594929736144974, 0.28173255684142967),
+    (0.6548607339452851, 0.7557495743542583),
+    (0.14231483827328512, 0.9898214418809327),
+    (-0.4154150130018863, 0.9096319953545184),
+    (-0.8412535328311811, 0.5406408174555978),
+];
+
+/// `bin(atan2(y, x) + π, 2π)` by which side of each bin edge the direction (x, y) lies, the sign of
+/// a cross product, instead of the angle: the two differ only for a direction within rounding of an
+/// edge. With y > 0, α ∈ (0, π) lies in bin 5 plus the number of edges γ it is past
+/// (sin(α − γ) ≥ 0); with y < 0, in bin 5 minus the number of edges −γ it is short of. Zero,
+/// infinite and NaN inputs (where `atan2` has its own conventions) take `atan2`.
+#[inline]
+fn alpha_bin(x: f64, y: f64) -> usize {
+    if !(x.is_finite() && y.is_finite()) || y == 0.0 {
+        return bin(y.atan2(x) + PI, 2.0 * PI);
+    }
+    if y > 0.0 {
+        5 + EDGES.iter().filter(|&&(c, s)| y * c - x * s >= 0.0).count()
+    } else {
+        5 - EDGES.iter().filter(|&&(c, s)| y * c + x * s < 0.0).count()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn alpha_bins_match_atan2_away_from_the_edges() {
+        for (m, &(c, s)) in EDGES.iter().enumerate() {
+            let g = (2 * m + 1) as f64 * PI / 11.0;
+            assert!((c - g.cos()).abs() < 1e-15 && (s - g.sin()).abs() < 1e-15);
+        }
+        let mut state = 99u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut seen = [false; 11];
+        for _ in 0..200_000 {
+            let (x, y) = (rnd() * 3.0, rnd() * 3.0);
+            let t = 11.0 * (y.atan2(x) + PI) / (2.0 * PI);
+            if (t - t.round()).abs() > 1e-9 {
+                let b = alpha_bin(x, y);
+                assert_eq!(b, bin(y.atan2(x) + PI, 2.0 * PI), "({x}, {y})");
+                seen[b] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        // On and next to the axes, and where atan2's conventions decide.
+        for (x, y) in [(1.0, 0.0), (-1.0, 0.0), (-1.0, -0.0), (0.0, 1.0), (0.0, -1.0), (-0.0, -0.0), (-1.0, 1e-300), (-1.0, -1e-300), (f64::NAN, 1.0), (f64::INFINITY, 1.0)] {
+            assert_eq!(alpha_bin(x, y), bin(y.atan2(x) + PI, 2.0 * PI), "({x}, {y})");
+        }
+    }
 
     #[test]
     fn blocks_sum_to_two_hundred() {
