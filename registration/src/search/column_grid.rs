@@ -5,11 +5,12 @@
 //! and backtracks through the tree per query; with the radius known for the whole batch a grid
 //! answers the same question by scanning a few contiguous runs of points.
 //!
-//! Layout: the x-y plane is cut into square columns of edge ½ r (r the radius the grid is built
-//! for); points are sorted by column, then by z. A query at radius ρ visits the columns within ρ of
-//! it in x-y (at most 5 × 5 at ρ = r) and in each one, by two binary searches on z, only the run of
-//! points inside the ball's slab over that column (half-height √(ρ² − gap²)). What it scans is a
-//! few times the ball's volume, in order in memory; the exact distance test in `f64` decides.
+//! Layout: the x-y plane is cut into square columns of edge r (the radius the grid is built for);
+//! points are sorted by column, then by z. A query at radius ρ visits the columns within ρ of it in
+//! x-y (at most 3 × 3 at ρ = r) and in each one, by two binary searches on z, only the run of points
+//! inside the ball's slab over that column (half-height √(ρ² − gap²)). What it scans is a few times
+//! the ball's volume, in order in memory; the exact distance test in `f64` decides. Edges of r/1.5,
+//! r/2, r/3 and r/4 (more, thinner columns) were 10 %, 20 %, 50 % and 80 % slower on 3DMatch.
 //!
 //! The edge is only a speed parameter: every answer is exact for any ρ. A cloud so wide that the
 //! columns would overflow the packed keys gets wider columns (slower, still exact), so building never
@@ -25,7 +26,7 @@ use super::cell_hash::{AXIS_MAX, CellHashBuilder, pack};
 use crate::error::{RegistrationError, Result};
 
 /// Columns per radius along each horizontal axis.
-const COLUMNS_PER_RADIUS: f64 = 2.0;
+const COLUMNS_PER_RADIUS: f64 = 1.0;
 
 /// A grid of vertical columns over points, each column sorted by z (see the module docs).
 pub struct ColumnGrid {
@@ -42,7 +43,8 @@ pub struct ColumnGrid {
 }
 
 impl ColumnGrid {
-    /// The grid for queries within about `radius` metres; neighbour indices refer to `points`.
+    /// The grid for queries within about `radius` metres (columns of edge `radius`, wider for a
+    /// cloud too wide for the keys); neighbour indices refer to `points`.
     ///
     /// Errors on a radius that is not a positive finite number and on clouds of 2³² points or more.
     pub fn new(points: &[Point3<f64>], radius: f64) -> Result<Self> {
@@ -204,7 +206,7 @@ mod tests {
 
     #[test]
     fn a_point_exactly_at_the_radius_on_a_column_edge_is_found() {
-        // Columns of 0.05 m: the neighbour sits on column boundaries, exactly 0.1 m away.
+        // Columns of 0.1 m: the neighbours sit on column boundaries, exactly 0.1 m away.
         let pts = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0), Point3::new(0.0, 0.0, 0.1), Point3::new(0.05, 0.05, 0.0)];
         let grid = ColumnGrid::new(&pts, 0.1).unwrap();
         let mut got = Vec::new();
@@ -215,7 +217,7 @@ mod tests {
 
     #[test]
     fn hostile_clouds_build_and_answer_exactly() {
-        // Non-finite points are never neighbours; a cloud too wide for ½ r columns gets wider ones.
+        // Non-finite points are never neighbours; a cloud too wide for columns of r gets wider ones.
         let pts =
             vec![Point3::new(f64::NAN, 0.0, 0.0), Point3::new(0.0, 0.0, 0.0), Point3::new(1e9, 0.0, f64::INFINITY), Point3::new(1e9, 1e-3, 0.0)];
         let grid = ColumnGrid::new(&pts, 1e-2).unwrap();
