@@ -6,8 +6,9 @@
 //!    later computation works on small numbers; UTM and ECEF inputs lose nothing.
 //! 2. **voxel** — centroid per voxel ([`crate::voxel`]); the voxel is fixed or chosen by
 //!    [`auto_voxel`].
-//! 3. **neighbours** — one search per downsampled cloud, ≤100 neighbours within 5 voxels, whose
-//!    prefixes both next stages use ([`crate::search::Neighbourhoods`]).
+//! 3. **neighbours** — one search per downsampled cloud, ≤100 neighbours within 5 voxels (the
+//!    larger of the next two stages' neighbourhoods), from which both take theirs exactly
+//!    ([`crate::search::Neighbourhoods`]).
 //! 4. **normals** — PCA over ≤30 neighbours within 2 voxels ([`crate::normals`]).
 //! 5. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
 //! 6. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
