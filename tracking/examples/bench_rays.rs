@@ -1,11 +1,15 @@
 //! Rays benchmark: `cargo run --release -p sitetwin-tracking --example bench_rays -- MAP [--rays N]
-//! [--threads T] [--reference-rays M]`.
+//! [--threads T] [--reference-rays M] [--outcomes FILE]`.
 //!
 //! Loads MAP (any format `read_file` reads, site frame), builds the [`SurfaceMap`], casts N rays
 //! (default 1 M) from eight CCTV-like origins 8–10 m above the map's ground at targets spread over
 //! the map, and prints: build time and memory, `march` rays/s (median of 5 runs, rayon over T
 //! threads), `march_reference` rays/s on the first M rays (default 10 000), their ratio, outcome
 //! counts, and how often the two paths agree (both hit within 2 cm, or the same kind of miss).
+//!
+//! With `--outcomes FILE` it also checks `march` against an earlier build of itself on the same
+//! rays: the first run writes every outcome to FILE, a later run (same MAP and N) reads FILE and
+//! counts the outcomes that differ, so a speed-up can show it changed no answer.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -19,11 +23,12 @@ struct Args {
     rays: usize,
     threads: usize,
     reference_rays: usize,
+    outcomes: Option<PathBuf>,
 }
 
 fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
-    let mut args = Args { map: PathBuf::new(), rays: 1_000_000, threads: 0, reference_rays: 10_000 };
+    let mut args = Args { map: PathBuf::new(), rays: 1_000_000, threads: 0, reference_rays: 10_000, outcomes: None };
     let mut map = None;
     while let Some(a) = it.next() {
         let mut num = |name: &str| -> Result<usize, String> {
@@ -33,11 +38,12 @@ fn parse() -> Result<Args, String> {
             "--rays" => args.rays = num("--rays")?.max(1),
             "--threads" => args.threads = num("--threads")?,
             "--reference-rays" => args.reference_rays = num("--reference-rays")?,
+            "--outcomes" => args.outcomes = Some(it.next().ok_or("--outcomes needs a file")?.into()),
             _ if map.is_none() && !a.starts_with("--") => map = Some(PathBuf::from(a)),
             _ => return Err(format!("unexpected argument {a:?}")),
         }
     }
-    args.map = map.ok_or("usage: bench_rays MAP [--rays N] [--threads T] [--reference-rays M]")?;
+    args.map = map.ok_or("usage: bench_rays MAP [--rays N] [--threads T] [--reference-rays M] [--outcomes FILE]")?;
     Ok(args)
 }
 
@@ -147,6 +153,10 @@ fn run(args: &Args) {
         println!("march: {r:.0} rays per CPU-second (all 5 runs; ×{} threads would be the unloaded rate)", rayon::current_num_threads());
     }
 
+    if let Some(path) = &args.outcomes {
+        compare_with_file(path, &outcomes);
+    }
+
     let m = args.reference_rays.min(rays.len());
     if m == 0 {
         return;
@@ -175,5 +185,61 @@ fn run(args: &Args) {
         100.0 * agree as f64 / m as f64,
         q(0.5),
         q(0.99)
+    );
+}
+
+/// An outcome as a fixed-size record: kind, range, hit point and normal (bits of the f64s).
+fn record(o: &RayOutcome) -> [u64; 8] {
+    let mut r = [0u64; 8];
+    match o {
+        RayOutcome::Hit(h) => {
+            r[0] = 1;
+            r[1] = h.range.to_bits();
+            for a in 0..3 {
+                r[2 + a] = h.point[a].to_bits();
+                r[5 + a] = h.normal[a].to_bits();
+            }
+        }
+        RayOutcome::LeftMap { range } => (r[0], r[1]) = (2, range.to_bits()),
+        RayOutcome::OutOfRange => r[0] = 3,
+        RayOutcome::StartsOutside => r[0] = 4,
+        RayOutcome::InvalidRay => r[0] = 5,
+    }
+    r
+}
+
+/// Writes the outcomes to `path` when it does not exist yet; otherwise compares them with it.
+fn compare_with_file(path: &std::path::Path, outcomes: &[RayOutcome]) {
+    let records: Vec<[u64; 8]> = outcomes.iter().map(record).collect();
+    let Ok(bytes) = std::fs::read(path) else {
+        let bytes: Vec<u8> = records.iter().flatten().flat_map(|w| w.to_le_bytes()).collect();
+        match std::fs::write(path, bytes) {
+            Ok(()) => println!("outcomes: {} written to {}", records.len(), path.display()),
+            Err(e) => eprintln!("{}: {e}", path.display()),
+        }
+        return;
+    };
+    if bytes.len() != records.len() * 64 {
+        eprintln!("{}: holds {} bytes, not the {} of {} outcomes (another map or ray count?)", path.display(), bytes.len(), records.len() * 64, records.len());
+        return;
+    }
+    let earlier = bytes.chunks_exact(64).map(|c| std::array::from_fn::<u64, 8, _>(|w| u64::from_le_bytes(c[8 * w..8 * w + 8].try_into().unwrap_or_default())));
+    let (mut differ, mut kind, mut worst) = (0usize, 0usize, 0.0f64);
+    for (a, b) in records.iter().zip(earlier) {
+        if *a == b {
+            continue;
+        }
+        differ += 1;
+        if a[0] != b[0] {
+            kind += 1;
+        } else if a[0] == 1 {
+            let gap = (0..3).map(|i| (f64::from_bits(a[2 + i]) - f64::from_bits(b[2 + i])).powi(2)).sum::<f64>().sqrt();
+            worst = worst.max(gap);
+        }
+    }
+    println!(
+        "outcomes vs {}: {differ} of {} differ ({kind} in kind; largest hit-point gap {worst:.2e} m)",
+        path.display(),
+        records.len()
     );
 }
