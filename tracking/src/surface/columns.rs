@@ -3,12 +3,16 @@
 //! A CCTV ray descends at a shallow angle (8–30°) and spends most of its march just above the
 //! surface, where the brick clearance of [`super::clearance`] is 1 or 2: the walk then visits every
 //! brick, several per brick of descent, and each visit reads the large per-brick index. Above the
-//! surface, though, whole columns are empty: a max-mipmap of the highest non-empty brick per brick
-//! column (the heightfield acceleration of Tevs et al. 2008, "Maximum mipmaps for fast, accurate,
-//! and scalable dynamic height field rendering") says, for the `2^l × 2^l` block of columns around
-//! the ray, up to which height everything is empty, so the walk jumps to where the ray leaves that
-//! block or comes down to its top. It is conservative for any map (overhangs and walls only make a
-//! column's top higher) and small: 2 bytes per column at level 0, 2.7 with the whole pyramid.
+//! surface, though, whole columns are empty: a max-mipmap of the highest set voxel per brick column
+//! (the heightfield acceleration of Tevs et al. 2008, "Maximum mipmaps for fast, accurate, and
+//! scalable dynamic height field rendering") says, for the `2^l × 2^l` block of brick columns
+//! around the ray, up to which height everything is empty, so the walk jumps to where the ray leaves
+//! that block or comes down to its top. The tops are kept in fine voxels, not bricks: over flat
+//! ground the set voxels fill only the lowest few slices of a brick, and a top rounded up to the
+//! brick would stop a grazing ray several metres early, in bricks the walk would then have to read.
+//! It is conservative for any map (overhangs and walls only make a column's top higher) and small,
+//! and read before the brick index, so the air costs no index reads: 2 bytes per brick column at
+//! level 0, 2.7 with the whole pyramid.
 
 /// A top too high for 16 bits: such a block is never taken as empty.
 const UNKNOWN: u16 = u16::MAX;
@@ -17,23 +21,26 @@ const MAX_LEVELS: usize = 13;
 
 /// The max-mipmap of the column tops.
 pub(crate) struct ColumnTops {
-    /// Per level, per block of `2^level × 2^level` columns (x fastest): one more than the highest
-    /// non-empty brick z in the block, 0 when the block is empty, [`UNKNOWN`] when too high to say.
+    /// Per level, per block of `2^level × 2^level` brick columns (x fastest): one more than the
+    /// highest set fine voxel's z in the block, 0 when the block is empty, [`UNKNOWN`] when too high
+    /// to say.
     levels: Vec<Vec<u16>>,
     /// Blocks per axis at each level.
     dims: Vec<[usize; 2]>,
 }
 
 impl ColumnTops {
-    /// Builds the tops over a dense `bdims` brick grid (x fastest) where `occupied(i)` says whether
-    /// linear brick `i` is non-empty.
-    pub fn build(bdims: [i64; 3], occupied: impl Fn(usize) -> bool) -> ColumnTops {
+    /// Builds the tops over a dense `bdims` brick grid (x fastest) of `brick`³ fine voxels, where
+    /// `top(i)` is one more than the highest set voxel's local z in linear brick `i` (0 when the
+    /// brick is empty).
+    pub fn build(bdims: [i64; 3], brick: i64, top: impl Fn(usize) -> i64) -> ColumnTops {
         let [nx, ny, nz] = bdims.map(|v| v as usize);
         let mut base = vec![0u16; nx * ny];
         for z in 0..nz {
             for column in 0..nx * ny {
-                if occupied(z * nx * ny + column) {
-                    base[column] = u16::try_from(z + 1).unwrap_or(UNKNOWN);
+                let local = top(z * nx * ny + column);
+                if local > 0 {
+                    base[column] = u16::try_from(z as i64 * brick + local).ok().filter(|&t| t < UNKNOWN).unwrap_or(UNKNOWN);
                 }
             }
         }
@@ -56,8 +63,8 @@ impl ColumnTops {
         ColumnTops { levels, dims }
     }
 
-    /// The largest block of columns around brick column (`x`, `y`) that is empty from brick height
-    /// `z` up: its level, or `None` when the column itself reaches `z` or higher.
+    /// The largest block of columns around brick column (`x`, `y`) that is empty from fine voxel
+    /// height `z` up: its level, or `None` when the column itself reaches `z` or higher.
     #[inline]
     pub fn empty_above(&self, x: i64, y: i64, z: i64) -> Option<u32> {
         let (x, y) = (x as usize, y as usize);
@@ -72,7 +79,7 @@ impl ColumnTops {
         found
     }
 
-    /// One more than the highest non-empty brick in the `level` block holding column (`x`, `y`).
+    /// One more than the highest set fine voxel's z in the `level` block holding column (`x`, `y`).
     #[inline]
     pub fn top(&self, level: u32, x: i64, y: i64) -> i64 {
         let l = level as usize;
@@ -90,23 +97,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn blocks_are_empty_above_their_highest_brick() {
+    fn blocks_are_empty_above_their_highest_voxel() {
         let bdims = [6i64, 5, 4];
-        let full = [[1i64, 1, 0], [4, 3, 2], [5, 0, 1]];
-        let tops = ColumnTops::build(bdims, super::super::clearance::occupied_in(bdims, &full).0);
+        // Set voxels: (brick, one more than the highest local z set in it).
+        let full = [([1i64, 1, 0], 3i64), ([4, 3, 2], 8), ([5, 0, 1], 1), ([4, 3, 1], 5)];
+        let index = |c: [i64; 3]| ((c[2] * bdims[1] + c[1]) * bdims[0] + c[0]) as usize;
+        let tops = ColumnTops::build(bdims, 8, |i| full.iter().find(|(c, _)| index(*c) == i).map_or(0, |&(_, t)| t));
         for y in 0..bdims[1] {
             for x in 0..bdims[0] {
-                for z in 0..bdims[2] {
+                for z in 0..bdims[2] * 8 {
+                    let reaches = |c: &[i64; 3], t: i64| c[2] * 8 + t > z;
                     match tops.empty_above(x, y, z) {
-                        None => assert!(full.iter().any(|c| c[0] == x && c[1] == y && c[2] >= z), "{x},{y},{z}"),
+                        None => assert!(full.iter().any(|(c, t)| c[0] == x && c[1] == y && reaches(c, *t)), "{x},{y},{z}"),
                         Some(level) => {
                             let top = tops.top(level, x, y);
                             assert!(top <= z);
                             let side = 1i64 << level;
                             let (x0, y0) = (x / side * side, y / side * side);
-                            for c in &full {
+                            for (c, t) in &full {
                                 if c[0] >= x0 && c[0] < x0 + side && c[1] >= y0 && c[1] < y0 + side {
-                                    assert!(c[2] < top, "{c:?} in the block of {x},{y} at level {level}");
+                                    assert!(c[2] * 8 + t <= top, "{c:?} in the block of {x},{y} at level {level}");
                                 }
                             }
                         }

@@ -7,16 +7,27 @@
 //! this way is the exact first range of the continuous rule, not a sample of it; the reference's
 //! sphere tracing finds the same range up to its minimum step.
 //!
-//! The walk is a single fine-voxel walk per ray: it reads the brick index only when it crosses a
-//! brick face. From an empty brick it jumps to where the ray leaves the larger of two empty boxes:
-//! the cube the brick's clearance gives, or the block of columns empty from the ray's height up
-//! ([`super::columns`]); a non-empty brick whose set z-slices the ray does not pass through is
-//! crossed in one step. A jump sets the exit axis' cell exactly, so it makes progress whatever the
-//! rounding. The direction's reciprocals are computed once, so the walk does no division.
+//! The walk is a single fine-voxel walk per ray: it looks at a brick only when it crosses a brick
+//! face. Where the ray is above everything in the block of columns around it ([`super::columns`])
+//! it jumps to where it leaves that block or comes down to its top, without reading the brick
+//! index; otherwise it reads the brick's index entry and jumps the cube of empty bricks the
+//! clearance gives, crosses a non-empty brick whose set z-slices the ray does not pass through in
+//! one step, or walks the brick's voxels. A jump sets the exit axis' cell exactly, so it makes
+//! progress whatever the rounding. The direction's reciprocals are computed once, so the walk does
+//! no division.
 
 use nalgebra::Vector3;
 
 use super::grid::{Brick, Entry, Grid, BRICK};
+
+/// A box of fine voxels, `lo..=hi` per axis.
+type Voxels = ([i64; 3], [i64; 3]);
+
+/// The fine voxels of the box of bricks `lo..=hi`.
+#[inline]
+fn of_bricks(lo: [i64; 3], hi: [i64; 3]) -> Voxels {
+    (lo.map(|c| c * BRICK), hi.map(|c| c * BRICK + BRICK - 1))
+}
 
 /// The fine-voxel walk of one ray.
 struct Walk {
@@ -92,16 +103,15 @@ impl Walk {
         if c % BRICK == entered { Step::NewBrick } else { Step::Within }
     }
 
-    /// Range at which the ray leaves the box of bricks `lo..=hi` (which holds the current voxel),
-    /// and through which axis' face.
+    /// Range at which the ray leaves the box `(lo, hi)` (which holds the current voxel), and
+    /// through which axis' face.
     #[inline]
-    fn box_exit(&self, grid: &Grid, o: &Vector3<f64>, lo: [i64; 3], hi: [i64; 3]) -> (f64, usize) {
-        let side = BRICK as f64 * grid.voxel;
+    fn box_exit(&self, grid: &Grid, o: &Vector3<f64>, (lo, hi): Voxels) -> (f64, usize) {
         let (mut t, mut axis) = (f64::INFINITY, 3);
         for a in 0..3 {
             if self.step[a] != 0 {
                 let face = if self.step[a] > 0 { hi[a] + 1 } else { lo[a] };
-                let ta = (face as f64 * side - o[a]) * self.inv[a];
+                let ta = (face as f64 * grid.voxel - o[a]) * self.inv[a];
                 if ta < t {
                     (t, axis) = (ta, a);
                 }
@@ -110,15 +120,16 @@ impl Walk {
         (t, axis)
     }
 
-    /// Moves to the first voxel past the box of bricks `lo..=hi` (which holds the current voxel),
-    /// entered at range `t` through `axis` (see [`Walk::box_exit`]); false when that leaves the grid.
-    fn leave_box(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, (lo, hi): ([i64; 3], [i64; 3]), t: f64, axis: usize) -> bool {
+    /// Moves to the first voxel past the box `(lo, hi)` (which holds the current voxel); the range
+    /// at which it left, or `None` when that leaves the grid.
+    fn leave_box(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, (lo, hi): Voxels) -> Option<f64> {
+        let (t, axis) = self.box_exit(grid, o, (lo, hi));
         if axis == 3 {
-            return false;
+            return None;
         }
-        let across = if self.step[axis] > 0 { (hi[axis] + 1) * BRICK } else { lo[axis] * BRICK - 1 };
+        let across = if self.step[axis] > 0 { hi[axis] + 1 } else { lo[axis] - 1 };
         if across < 0 || across >= grid.dims[axis] {
-            return false;
+            return None;
         }
         for a in 0..3 {
             self.cell[a] = if a == axis {
@@ -131,11 +142,11 @@ impl Walk {
                     -1 => c.min(self.cell[a]),
                     _ => self.cell[a],
                 };
-                c.clamp(lo[a] * BRICK, hi[a] * BRICK + BRICK - 1).clamp(0, grid.dims[a] - 1)
+                c.clamp(lo[a], hi[a]).clamp(0, grid.dims[a] - 1)
             };
         }
         self.reset_t_max(grid, o);
-        true
+        Some(t)
     }
 
     /// Whether the ray, from the current voxel of brick `b` to where it leaves the brick (or
@@ -146,7 +157,7 @@ impl Walk {
         if slices == u8::MAX {
             return true;
         }
-        let t = self.box_exit(grid, o, b, b).0.min(t_end);
+        let t = self.box_exit(grid, o, of_bricks(b, b)).0.min(t_end);
         let z = (o[2] + d[2] * t) / grid.voxel - b[2] as f64 * BRICK as f64;
         let here = self.cell[2] - b[2] * BRICK;
         let lo = ((z - 1e-6).floor() as i64).clamp(0, BRICK - 1).min(here);
@@ -155,30 +166,43 @@ impl Walk {
         span & u32::from(slices) != 0
     }
 
-    /// Leaves brick `b`; the range at which it left, or `None` when that leaves the grid.
-    fn leave_brick(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3]) -> Option<f64> {
-        let (t, axis) = self.box_exit(grid, o, b, b);
-        self.leave_box(grid, o, d, (b, b), t, axis).then_some(t)
+    /// The largest block of brick columns around `b`'s that is empty from the current voxel's
+    /// height up ([`super::columns`]), if there is one.
+    #[inline]
+    fn air_above(&self, grid: &Grid, b: [i64; 3]) -> Option<Voxels> {
+        let level = grid.columns.empty_above(b[0], b[1], self.cell[2])?;
+        let side = 1i64 << level;
+        let (x, y) = ((b[0] & !(side - 1)) * BRICK, (b[1] & !(side - 1)) * BRICK);
+        let top = grid.columns.top(level, b[0], b[1]);
+        Some(([x, y, top], [x + side * BRICK - 1, y + side * BRICK - 1, grid.dims[2] - 1]))
     }
 
-    /// Leaves the empty brick `b` through the larger of two empty boxes around it: the cube its
-    /// clearance gives, and the block of columns empty from its height up ([`super::columns`]).
-    /// The range at which it left, or `None` when that leaves the grid.
-    fn skip_empty(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], clearance: u8) -> Option<f64> {
-        let reach = (clearance.max(1) - 1) as i64;
-        let mut bounds = (b.map(|c| c - reach), b.map(|c| c + reach));
-        let (mut t, mut axis) = self.box_exit(grid, o, bounds.0, bounds.1);
-        if let Some(level) = grid.columns.empty_above(b[0], b[1], b[2]) {
-            let side = 1i64 << level;
-            let lo = [b[0] & !(side - 1), b[1] & !(side - 1), grid.columns.top(level, b[0], b[1])];
-            let hi = [lo[0] + side - 1, lo[1] + side - 1, grid.bdims[2] - 1];
-            let (tc, ac) = self.box_exit(grid, o, lo, hi);
-            if tc > t {
-                (bounds, t, axis) = ((lo, hi), tc, ac);
+    /// What to do in brick `b`, just entered. The air over the map is told first, from the small
+    /// column tops, so that it costs no index read.
+    #[inline]
+    fn visit<'g>(&self, grid: &'g Grid, o: &Vector3<f64>, d: &Vector3<f64>, b: [i64; 3], t_end: f64) -> Visit<'g> {
+        if let Some(air) = self.air_above(grid, b) {
+            return Visit::Jump(air);
+        }
+        match grid.entry(b) {
+            Entry::Full(brick, slices) if self.meets_slices(grid, o, d, b, slices, t_end) => Visit::Voxels(brick),
+            Entry::Full(..) => Visit::Jump(of_bricks(b, b)),
+            Entry::Empty(clearance) => {
+                let reach = (clearance.max(1) - 1) as i64;
+                Visit::Jump(of_bricks(b.map(|c| c - reach), b.map(|c| c + reach)))
             }
         }
-        self.leave_box(grid, o, d, bounds, t, axis).then_some(t)
     }
+}
+
+/// What the walk does in a brick it enters.
+enum Visit<'g> {
+    /// Walk the brick's voxels.
+    Voxels(&'g Brick),
+    /// Jump to where the ray leaves this empty box around the current voxel: the block of columns
+    /// empty from its height up, the cube of empty bricks the brick's clearance gives, or the brick
+    /// itself when the ray misses its set slices.
+    Jump(Voxels),
 }
 
 /// The first range in `[t_start, t_end]` at which the ray (grid coordinates, unit `d`) is within
@@ -196,13 +220,9 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
     let done = |search: &Candidates| search.best.filter(|&(bt, _)| bt <= t_end);
     'bricks: loop {
         let b = walk.brick();
-        let brick = match grid.entry(b) {
-            Entry::Full(brick, slices) if walk.meets_slices(grid, o, d, b, slices, t_end) => brick,
-            Entry::Full(..) => match walk.leave_brick(grid, o, d, b) {
-                Some(t) if t < t_end => continue 'bricks,
-                _ => return done(&search),
-            },
-            Entry::Empty(clearance) => match walk.skip_empty(grid, o, d, b, clearance) {
+        let brick = match walk.visit(grid, o, d, b, t_end) {
+            Visit::Voxels(brick) => brick,
+            Visit::Jump(empty) => match walk.leave_box(grid, o, d, empty) {
                 Some(t) if t < t_end => continue 'bricks,
                 _ => return done(&search),
             },

@@ -77,7 +77,7 @@ pub(crate) struct Grid {
     pub bdims: [i64; 3],
     /// Index tiles per axis in x and y.
     tiles: [i64; 2],
-    /// The highest non-empty brick over each patch of columns, see [`super::columns`].
+    /// The highest set voxel over each patch of brick columns, see [`super::columns`].
     pub columns: ColumnTops,
     /// Per brick of the bounds: a slot (while building), then its [`Entry`] packed (see [`Grid::entry`]).
     coarse: Vec<u32>,
@@ -120,7 +120,7 @@ impl Grid {
             bdims,
             tiles,
             coarse: vec![EMPTY; n_bricks],
-            columns: ColumnTops::build([0; 3], |_| false),
+            columns: ColumnTops::build([0; 3], BRICK, |_| 0),
             bricks: Vec::new(),
             offsets: Vec::new(),
             points: Vec::new(),
@@ -190,7 +190,12 @@ impl Grid {
         }
         let occupied = |raster: usize| grid.brick_linear(grid.raster_coords(raster)).is_some_and(|l| grid.coarse[l] != EMPTY);
         let clearance = super::clearance::chessboard_distances(bdims, occupied);
-        grid.columns = ColumnTops::build(bdims, occupied);
+        let top = |raster: usize| {
+            let slot = grid.brick_linear(grid.raster_coords(raster)).map_or(EMPTY, |l| grid.coarse[l]);
+            let bits = grid.bricks.get(slot as usize).map_or([0; 8], |b| b.bits);
+            bits.iter().rposition(|&w| w != 0).map_or(0, |z| z as i64 + 1)
+        };
+        grid.columns = ColumnTops::build(bdims, BRICK, top);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
