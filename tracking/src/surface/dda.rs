@@ -18,7 +18,7 @@
 
 use nalgebra::Vector3;
 
-use super::grid::{Brick, Entry, Grid, BRICK};
+use super::grid::{floor_index, Brick, Entry, Grid, BRICK};
 
 /// A box of fine voxels, `lo..=hi` per axis.
 type Voxels = ([i64; 3], [i64; 3]);
@@ -136,7 +136,7 @@ impl Walk {
                 across
             } else {
                 // Never behind the current voxel: the cells only move forward, so the walk ends.
-                let c = ((o[a] + d[a] * t) / grid.voxel).floor() as i64;
+                let c = floor_index((o[a] + d[a] * t) / grid.voxel);
                 let c = match self.step[a] {
                     1 => c.max(self.cell[a]),
                     -1 => c.min(self.cell[a]),
@@ -160,8 +160,8 @@ impl Walk {
         let t = self.box_exit(grid, o, of_bricks(b, b)).0.min(t_end);
         let z = (o[2] + d[2] * t) / grid.voxel - b[2] as f64 * BRICK as f64;
         let here = self.cell[2] - b[2] * BRICK;
-        let lo = ((z - 1e-6).floor() as i64).clamp(0, BRICK - 1).min(here);
-        let hi = ((z + 1e-6).floor() as i64).clamp(0, BRICK - 1).max(here);
+        let lo = floor_index(z - 1e-6).clamp(0, BRICK - 1).min(here);
+        let hi = floor_index(z + 1e-6).clamp(0, BRICK - 1).max(here);
         let span = ((1u32 << (hi - lo + 1)) - 1) << lo;
         span & u32::from(slices) != 0
     }

@@ -44,6 +44,15 @@ const MAX_SLOTS: usize = 1 << 24;
 /// Largest coarse index we allocate (bricks over the bounds): 4 GiB of index would be absurd.
 const MAX_BRICKS: usize = 1 << 29;
 
+/// `v.floor() as i64`, without the call to libm's `floor` that a build for baseline x86-64 (no
+/// SSE4.1 rounding instruction) makes of it: the walk takes a few floors per brick. The same value
+/// for every input, saturating like `as`.
+#[inline]
+pub(crate) fn floor_index(v: f64) -> i64 {
+    let i = v as i64;
+    i.saturating_sub(i64::from(i as f64 > v))
+}
+
 /// What the index says about a brick.
 pub(crate) enum Entry<'a> {
     /// Nothing within τ of it; the clearance of [`super::clearance`].
@@ -272,7 +281,7 @@ impl Grid {
     /// The fine voxel containing grid point `p`, clamped into the grid.
     #[inline]
     pub fn voxel_of(&self, p: &Vector3<f64>) -> [i64; 3] {
-        std::array::from_fn(|a| ((p[a] / self.voxel).floor() as i64).clamp(0, self.dims[a] - 1))
+        std::array::from_fn(|a| floor_index(p[a] / self.voxel).clamp(0, self.dims[a] - 1))
     }
 
     #[inline]

@@ -15,6 +15,8 @@ use std::hash::{BuildHasherDefault, Hasher};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 
+use super::grid::floor_index;
+
 /// A fitted local plane, in grid coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Plane {
@@ -170,7 +172,7 @@ impl PlaneCells {
             return None;
         }
         let f = p / self.cell;
-        let c = [0, 1, 2].map(|a| (f[a].floor() as i64).clamp(0, MASK));
+        let c = [0, 1, 2].map(|a| floor_index(f[a]).clamp(0, MASK));
         let get = |c: [i64; 3]| Self::pack(c).and_then(|k| self.planes.get(&k).copied());
         if let Some(plane) = get(c) {
             return Some(plane);
