@@ -44,6 +44,15 @@ const MAX_SLOTS: usize = 1 << 24;
 /// Largest coarse index we allocate (bricks over the bounds): 4 GiB of index would be absurd.
 const MAX_BRICKS: usize = 1 << 29;
 
+/// `v.floor() as i64`, without the call to libm's `floor` that a build for baseline x86-64 (no
+/// SSE4.1 rounding instruction) makes of it: the walk takes a few floors per brick. The same value
+/// for every input, saturating like `as`.
+#[inline]
+pub(crate) fn floor_index(v: f64) -> i64 {
+    let i = v as i64;
+    i.saturating_sub(i64::from(i as f64 > v))
+}
+
 /// What the index says about a brick.
 pub(crate) enum Entry<'a> {
     /// Nothing within τ of it; the clearance of [`super::clearance`].
@@ -77,7 +86,7 @@ pub(crate) struct Grid {
     pub bdims: [i64; 3],
     /// Index tiles per axis in x and y.
     tiles: [i64; 2],
-    /// The highest non-empty brick over each patch of columns, see [`super::columns`].
+    /// The highest set voxel over each patch of brick columns, see [`super::columns`].
     pub columns: ColumnTops,
     /// Per brick of the bounds: a slot (while building), then its [`Entry`] packed (see [`Grid::entry`]).
     coarse: Vec<u32>,
@@ -120,7 +129,7 @@ impl Grid {
             bdims,
             tiles,
             coarse: vec![EMPTY; n_bricks],
-            columns: ColumnTops::build([0; 3], |_| false),
+            columns: ColumnTops::build([0; 3], BRICK, |_| 0),
             bricks: Vec::new(),
             offsets: Vec::new(),
             points: Vec::new(),
@@ -190,7 +199,12 @@ impl Grid {
         }
         let occupied = |raster: usize| grid.brick_linear(grid.raster_coords(raster)).is_some_and(|l| grid.coarse[l] != EMPTY);
         let clearance = super::clearance::chessboard_distances(bdims, occupied);
-        grid.columns = ColumnTops::build(bdims, occupied);
+        let top = |raster: usize| {
+            let slot = grid.brick_linear(grid.raster_coords(raster)).map_or(EMPTY, |l| grid.coarse[l]);
+            let bits = grid.bricks.get(slot as usize).map_or([0; 8], |b| b.bits);
+            bits.iter().rposition(|&w| w != 0).map_or(0, |z| z as i64 + 1)
+        };
+        grid.columns = ColumnTops::build(bdims, BRICK, top);
         grid.points.reserve_exact(keyed.len());
         let mut start = 0;
         while start < keyed.len() {
@@ -267,7 +281,7 @@ impl Grid {
     /// The fine voxel containing grid point `p`, clamped into the grid.
     #[inline]
     pub fn voxel_of(&self, p: &Vector3<f64>) -> [i64; 3] {
-        std::array::from_fn(|a| ((p[a] / self.voxel).floor() as i64).clamp(0, self.dims[a] - 1))
+        std::array::from_fn(|a| floor_index(p[a] / self.voxel).clamp(0, self.dims[a] - 1))
     }
 
     #[inline]
