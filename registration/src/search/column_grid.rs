@@ -160,21 +160,10 @@ impl ColumnGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::search::test_clouds::floor_wall_blob;
 
     fn cloud(n: usize, seed: u64) -> Vec<Point3<f64>> {
-        let mut s = seed;
-        let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        // A floor, a wall and a blob: horizontal, vertical and volumetric columns.
-        (0..n)
-            .map(|i| match i % 3 {
-                0 => Point3::new(rnd() * 4.0, rnd() * 3.0, 0.01 * rnd()),
-                1 => Point3::new(0.02 * rnd(), rnd() * 3.0, rnd() * 2.0),
-                _ => Point3::new(1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd()),
-            })
-            .collect()
+        floor_wall_blob(n, seed)
     }
 
     fn brute(points: &[Point3<f64>], q: &Point3<f64>, radius: f64) -> Vec<(usize, f64)> {

@@ -24,6 +24,8 @@ mod kdtree;
 mod near_grid;
 mod neighbourhoods;
 mod plane_map;
+#[cfg(test)]
+mod test_clouds;
 
 pub use column_grid::ColumnGrid;
 pub use feature_knn::{feature_knn, feature_nn_both};

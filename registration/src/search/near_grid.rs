@@ -280,22 +280,11 @@ const PARALLEL_CHUNK: usize = 4096;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::search::test_clouds::floor_wall_blob;
     use crate::search::KdTree;
 
     fn cloud(n: usize, seed: u64) -> Vec<Point3<f64>> {
-        let mut s = seed;
-        let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        // Points on two planes and in a blob: surfaces as scans see them, plus clutter.
-        (0..n)
-            .map(|i| match i % 3 {
-                0 => Point3::new(rnd() * 4.0, rnd() * 3.0, 0.01 * rnd()),
-                1 => Point3::new(0.02 * rnd(), rnd() * 3.0, rnd() * 2.0),
-                _ => Point3::new(1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd(), 1.0 + 0.5 * rnd()),
-            })
-            .collect()
+        floor_wall_blob(n, seed)
     }
 
     #[test]

@@ -156,11 +156,7 @@ mod tests {
     use super::*;
 
     fn cloud(n: usize, seed: u64) -> Vec<Point3<f64>> {
-        let mut s = seed;
-        let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::search::test_clouds::uniform(seed);
         (0..n).map(|i| Point3::new(rnd() * 2.0, rnd() * 2.0, if i % 2 == 0 { 0.05 * rnd() } else { rnd() })).collect()
     }
 
