@@ -101,6 +101,12 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         "homography" => Method::Homography,
         other => return Err(CliError::BadInput(format!("--method {other:?}: use raymarch or homography"))),
     };
+    // Checked before any file is read: a typo should not wait for the map and the refinement.
+    let smoothing_lag = match args.smoothing_lag {
+        0.0 => None,
+        lag if lag.is_finite() && lag > 0.0 => Some(lag),
+        lag => return Err(CliError::BadInput(format!("--smoothing-lag {lag} must be 0 (off) or a positive number of seconds"))),
+    };
     let cameras_text = std::fs::read_to_string(&args.cameras).map_err(|e| bad(format!("cannot read {}: {e}", args.cameras.display())))?;
     let cameras = CamerasFile::parse(&cameras_text, &args.cameras.display().to_string()).map_err(bad)?;
     let det_text = std::fs::read_to_string(&args.detections).map_err(|e| bad(format!("cannot read {}: {e}", args.detections.display())))?;
@@ -162,11 +168,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     if let Some(path) = &args.write_cameras {
         write_cameras(path, &cameras, &setups)?;
     }
-    config.smoothing_lag = match args.smoothing_lag {
-        0.0 => None,
-        lag if lag.is_finite() && lag > 0.0 => Some(lag),
-        lag => return Err(CliError::BadInput(format!("--smoothing-lag {lag} must be 0 (off) or a positive number of seconds"))),
-    };
+    config.smoothing_lag = smoothing_lag;
     let mut pipeline = SitePipeline::new(setups, Some(map), config).map_err(bad)?;
     let names: Vec<String> = pipeline.camera_names().into_iter().map(str::to_string).collect();
 
