@@ -1,11 +1,10 @@
 //! Rays benchmark: `cargo run --release -p sitetwin-tracking --example bench_rays -- MAP [--rays N]
-//! [--threads T] [--reference-rays M] [--outcomes FILE] [--one-by-one]`.
+//! [--threads T] [--reference-rays M] [--outcomes FILE]`.
 //!
 //! Loads MAP (any format `read_file` reads, site frame), builds the [`SurfaceMap`], casts N rays
 //! (default 1 M) from eight CCTV-like origins 8–10 m above the map's ground at targets spread over
 //! the map, and prints: build time and memory, `march` rays/s (median of 5 runs, rayon over T
-//! threads; [`SurfaceMap::march_many`] over chunks of rays, or with `--one-by-one`
-//! [`SurfaceMap::march`] ray by ray), `march_reference` rays/s on the first M rays (default 10 000), their ratio, outcome
+//! threads), `march_reference` rays/s on the first M rays (default 10 000), their ratio, outcome
 //! counts, and how often the two paths agree (both hit within 2 cm, or the same kind of miss).
 //!
 //! With `--outcomes FILE` it also checks `march` against an earlier build of itself on the same
@@ -25,15 +24,11 @@ struct Args {
     threads: usize,
     reference_rays: usize,
     outcomes: Option<PathBuf>,
-    one_by_one: bool,
 }
-
-/// Rays per `march_many` call: enough to keep its flights full, few enough to spread over threads.
-const CHUNK: usize = 1024;
 
 fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
-    let mut args = Args { map: PathBuf::new(), rays: 1_000_000, threads: 0, reference_rays: 10_000, outcomes: None, one_by_one: false };
+    let mut args = Args { map: PathBuf::new(), rays: 1_000_000, threads: 0, reference_rays: 10_000, outcomes: None };
     let mut map = None;
     while let Some(a) = it.next() {
         let mut num = |name: &str| -> Result<usize, String> {
@@ -44,12 +39,11 @@ fn parse() -> Result<Args, String> {
             "--threads" => args.threads = num("--threads")?,
             "--reference-rays" => args.reference_rays = num("--reference-rays")?,
             "--outcomes" => args.outcomes = Some(it.next().ok_or("--outcomes needs a file")?.into()),
-            "--one-by-one" => args.one_by_one = true,
             _ if map.is_none() && !a.starts_with("--") => map = Some(PathBuf::from(a)),
             _ => return Err(format!("unexpected argument {a:?}")),
         }
     }
-    args.map = map.ok_or("usage: bench_rays MAP [--rays N] [--threads T] [--reference-rays M] [--outcomes FILE] [--one-by-one]")?;
+    args.map = map.ok_or("usage: bench_rays MAP [--rays N] [--threads T] [--reference-rays M] [--outcomes FILE]")?;
     Ok(args)
 }
 
@@ -148,18 +142,13 @@ fn run(args: &Args) {
     let cpu_before = cpu_seconds();
     for _ in 0..5 {
         let t = Instant::now();
-        outcomes = if args.one_by_one {
-            rays.par_iter().map(|(o, d)| map.march(o, d)).collect()
-        } else {
-            rays.par_chunks(CHUNK).flat_map_iter(|chunk| map.march_many(chunk)).collect()
-        };
+        outcomes = rays.par_iter().map(|(o, d)| map.march(o, d)).collect();
         times.push(t.elapsed().as_secs_f64());
     }
     let per_cpu = cpu_before.zip(cpu_seconds()).map(|(a, b)| 5.0 * rays.len() as f64 / (b - a));
     times.sort_by(f64::total_cmp);
     let fast = rays.len() as f64 / times[2];
-    let path = if args.one_by_one { "one by one" } else { "march_many" };
-    println!("march: {:.0} rays/s (median of 5 runs over {} rays, {path}); {}", fast, rays.len(), count(&outcomes));
+    println!("march: {:.0} rays/s (median of 5 runs over {} rays); {}", fast, rays.len(), count(&outcomes));
     if let Some(r) = per_cpu {
         println!("march: {r:.0} rays per CPU-second (all 5 runs; ×{} threads would be the unloaded rate)", rayon::current_num_threads());
     }

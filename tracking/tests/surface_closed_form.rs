@@ -215,35 +215,3 @@ fn fast_and_reference_paths_agree() {
     assert!(smooth_agree as f64 >= 0.99 * smooth as f64, "{smooth_agree}/{smooth}");
     assert!(all_agree as f64 >= 0.97 * n as f64, "{all_agree}/{n}");
 }
-
-#[test]
-fn march_many_gives_march_s_outcomes_bit_for_bit() {
-    let map = site();
-    let origins = [Point3::new(-8.0, -7.0, 9.0), Point3::new(9.0, 8.0, 10.0), Point3::new(-8.0, 0.3, H + 1.5), Point3::new(0.0, 0.0, 50.0)];
-    let mut rays: Vec<(Point3<f64>, Vector3<f64>)> = Vec::new();
-    for (k, o) in origins.iter().enumerate() {
-        for i in 0..23 {
-            for j in 0..23 {
-                let target = Point3::new(-11.0 + i as f64 + 0.1 * k as f64, -11.0 + j as f64, H + 0.4 * ((i * j) % 5) as f64);
-                rays.push((*o, target - o));
-            }
-        }
-    }
-    // Rays that end before the march: invalid, pointing away, out of range.
-    rays.push((Point3::new(0.0, 0.0, 3.0), Vector3::zeros()));
-    rays.push((Point3::new(f64::NAN, 0.0, 3.0), Vector3::z()));
-    rays.push((Point3::new(0.0, 0.0, 50.0), Vector3::z()));
-    rays.push((Point3::new(0.0, 0.0, H + 2.0), Vector3::new(0.3, 0.0, 1.0)));
-    let bits = |o: &RayOutcome| format!("{o:?}");
-    let one_by_one: Vec<String> = rays.iter().map(|(o, d)| bits(&map.march(o, d))).collect();
-    let hits = one_by_one.iter().filter(|s| s.starts_with("Hit")).count();
-    assert!(hits > rays.len() / 2, "{hits} hits of {}", rays.len());
-    // Any chunking: one ray, fewer rays than are in flight, and many.
-    for chunk in [1, 5, 1000] {
-        let many: Vec<String> = rays.chunks(chunk).flat_map(|c| map.march_many(c)).map(|o| bits(&o)).collect();
-        assert_eq!(many.len(), one_by_one.len());
-        for (i, (a, b)) in many.iter().zip(&one_by_one).enumerate() {
-            assert_eq!(a, b, "ray {i} in chunks of {chunk}");
-        }
-    }
-}

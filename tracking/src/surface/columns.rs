@@ -14,8 +14,6 @@
 //! and read before the brick index, so the air costs no index reads: 2 bytes per brick column at
 //! level 0, 2.7 with the whole pyramid.
 
-use super::prefetch::prefetch;
-
 /// A top too high for 16 bits: such a block is never taken as empty.
 const UNKNOWN: u16 = u16::MAX;
 /// Most levels kept: a block of 2^12 columns (3.3 km at 0.8 m bricks) is past any site.
@@ -79,15 +77,6 @@ impl ColumnTops {
             found = Some(level as u32);
         }
         found
-    }
-
-    /// Prefetches column (`x`, `y`)'s top at level 0, the first that [`ColumnTops::empty_above`] reads.
-    #[inline]
-    pub fn warm(&self, x: i64, y: i64) {
-        let (Ok(x), Ok(y)) = (usize::try_from(x), usize::try_from(y)) else { return };
-        if let Some(top) = self.levels[0].get(y.saturating_mul(self.dims[0][0]).saturating_add(x)) {
-            prefetch(top);
-        }
     }
 
     /// One more than the highest set fine voxel's z in the `level` block holding column (`x`, `y`).

@@ -18,8 +18,7 @@
 
 use nalgebra::Vector3;
 
-use super::grid::{floor_index, Brick, Depth, Entry, Grid, BRICK};
-use super::prefetch::prefetch;
+use super::grid::{floor_index, Brick, Entry, Grid, BRICK};
 
 /// A box of fine voxels, `lo..=hi` per axis.
 type Voxels = ([i64; 3], [i64; 3]);
@@ -216,125 +215,35 @@ enum Visit<'g> {
 /// tested: a third of the cube at reach 1, which is most of the march on a grazing ray through a
 /// surface's dilated shell.
 pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_start: f64, t_end: f64) -> Option<(f64, Vector3<f64>)> {
-    let mut march = Marcher::new(grid, o, d, tau, (t_start, t_end), false);
-    loop {
-        if let Some(found) = march.step(grid) {
-            return found;
-        }
-    }
-}
-
-/// One ray's [`first_hit`], resumable. Each [`Marcher::step`] does one brick visit, or walks a
-/// brick's voxels up to the next set one; when built to overlap misses (`warm`), a step also
-/// prefetches what the next one reads and ends there, so rays marched in turns
-/// ([`super::batch`]) wait for their cache misses together. Warm or not, and however the steps
-/// of different rays interleave, a ray makes the same tests in the same order: the same answer.
-pub(crate) struct Marcher<'g> {
-    o: Vector3<f64>,
-    d: Vector3<f64>,
-    tau: f64,
-    t_start: f64,
-    t_end: f64,
-    warm: bool,
-    walk: Walk,
-    search: Candidates,
-    at: At<'g>,
-}
-
-/// Where a march stands.
-#[derive(Clone, Copy)]
-enum At<'g> {
-    /// In a brick not visited yet.
-    Brick,
-    /// In brick `b`, whose header is being prefetched (the next step warms its offsets).
-    Header([i64; 3], &'g Brick),
-    /// Walking the voxels of brick `b`; at a set voxel, how deep its box of points is prefetched.
-    Voxels([i64; 3], &'g Brick, Option<Depth>),
-}
-
-impl<'g> Marcher<'g> {
-    /// A march of the ray over `[t_start, t_end]` (see [`first_hit`]); `warm`: prefetch ahead.
-    pub fn new(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, (t_start, t_end): (f64, f64), warm: bool) -> Marcher<'g> {
-        let walk = Walk::new(grid, o, d, t_start);
-        if warm {
-            grid.warm_entry(walk.brick());
-        }
-        Marcher { o: *o, d: *d, tau, t_start, t_end, warm, walk, search: Candidates { best: None, last: None }, at: At::Brick }
-    }
-
-    /// Advances the march; the first hit (`Some(None)`: none) once it is known.
-    pub fn step(&mut self, grid: &'g Grid) -> Option<Option<(f64, Vector3<f64>)>> {
-        let (o, d) = (self.o, self.d);
-        match self.at {
-            At::Brick => {
-                let b = self.walk.brick();
-                match self.walk.visit(grid, &o, &d, b, self.t_end) {
-                    Visit::Voxels(brick) if self.warm => {
-                        prefetch(brick);
-                        self.at = At::Header(b, brick);
-                        None
-                    }
-                    Visit::Voxels(brick) => {
-                        self.at = At::Voxels(b, brick, None);
-                        None
-                    }
-                    Visit::Jump(empty) => match self.walk.leave_box(grid, &o, &d, empty) {
-                        Some(t) if t < self.t_end => {
-                            if self.warm {
-                                grid.warm_entry(self.walk.brick());
-                            }
-                            None
-                        }
-                        _ => Some(self.done()),
-                    },
-                }
-            }
-            At::Header(b, brick) => {
-                grid.warm_offsets(brick);
-                self.at = At::Voxels(b, brick, None);
-                None
-            }
-            At::Voxels(b, brick, mut warmed) => loop {
-                let exit = self.walk.exit().min(self.t_end);
-                if Grid::is_set(brick, self.walk.cell) {
-                    let (lo, hi) = self.search.box_around(grid, self.walk.cell);
-                    if self.warm {
-                        let mut depth = warmed.map_or(Some(Depth::Entry), Depth::deeper);
-                        while let Some(level) = depth {
-                            if grid.warm_box(lo, hi, (b, brick), level) {
-                                self.at = At::Voxels(b, brick, Some(level));
-                                return None;
-                            }
-                            depth = level.deeper();
-                        }
-                        warmed = None;
-                    }
-                    self.search.test(grid, &o, &d, self.tau, self.t_start, self.walk.cell, (lo, hi), (b, brick));
-                    if let Some(hit) = self.search.best.filter(|&(bt, _)| bt <= exit) {
-                        return Some(Some(hit));
-                    }
-                }
-                if exit >= self.t_end {
-                    return Some(self.done());
-                }
-                match self.walk.advance(grid) {
-                    Step::Within => {}
-                    Step::NewBrick => {
-                        if self.warm {
-                            grid.warm_entry(self.walk.brick());
-                        }
-                        self.at = At::Brick;
-                        return None;
-                    }
-                    Step::Left => return Some(self.done()),
-                }
+    let mut walk = Walk::new(grid, o, d, t_start);
+    let mut search = Candidates { best: None, last: None };
+    let done = |search: &Candidates| search.best.filter(|&(bt, _)| bt <= t_end);
+    'bricks: loop {
+        let b = walk.brick();
+        let brick = match walk.visit(grid, o, d, b, t_end) {
+            Visit::Voxels(brick) => brick,
+            Visit::Jump(empty) => match walk.leave_box(grid, o, d, empty) {
+                Some(t) if t < t_end => continue 'bricks,
+                _ => return done(&search),
             },
+        };
+        loop {
+            let exit = walk.exit().min(t_end);
+            if Grid::is_set(brick, walk.cell) {
+                search.test_around(grid, o, d, tau, t_start, walk.cell, (b, brick));
+                if let Some(hit) = search.best.filter(|&(bt, _)| bt <= exit) {
+                    return Some(hit);
+                }
+            }
+            if exit >= t_end {
+                return done(&search);
+            }
+            match walk.advance(grid) {
+                Step::Within => {}
+                Step::NewBrick => continue 'bricks,
+                Step::Left => return done(&search),
+            }
         }
-    }
-
-    /// The answer when the walk ends without a hit in its current voxel.
-    fn done(&self) -> Option<(f64, Vector3<f64>)> {
-        self.search.best.filter(|&(bt, _)| bt <= self.t_end)
     }
 }
 
@@ -346,9 +255,10 @@ struct Candidates {
 }
 
 impl Candidates {
-    /// The voxels within reach of voxel `v` that the last tested voxel's neighbourhood did not cover.
-    #[inline]
-    fn box_around(&self, grid: &Grid, v: [i64; 3]) -> Voxels {
+    /// Tests the points within reach of voxel `v` (in `brick`) that the last tested voxel's
+    /// neighbourhood did not cover.
+    #[allow(clippy::too_many_arguments)]
+    fn test_around(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3], brick: ([i64; 3], &Brick)) {
         let r = grid.reach;
         let mut lo = [-r; 3];
         let mut hi = [r; 3];
@@ -360,13 +270,9 @@ impl Candidates {
                 hi[a] = diff[a] * r;
             }
         }
-        ([0, 1, 2].map(|a| v[a] + lo[a]), [0, 1, 2].map(|a| v[a] + hi[a]))
-    }
-
-    /// Tests the points in `(lo, hi)`, voxel `v`'s [`Candidates::box_around`] (`v` in `brick`).
-    #[allow(clippy::too_many_arguments)]
-    fn test(&mut self, grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f64, t_min: f64, v: [i64; 3], (lo, hi): Voxels, brick: ([i64; 3], &Brick)) {
         self.last = Some(v);
+        let lo = [0, 1, 2].map(|a| v[a] + lo[a]);
+        let hi = [0, 1, 2].map(|a| v[a] + hi[a]);
         grid.for_points_in_box(lo, hi, brick, |p| {
             if let Some(t) = ball_entry(o, d, &p, tau, t_min) {
                 if self.best.is_none_or(|(bt, _)| t < bt) {

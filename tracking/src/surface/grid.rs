@@ -32,7 +32,6 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
 use super::columns::ColumnTops;
-use super::prefetch::prefetch;
 use crate::error::{Result, TrackingError};
 
 /// Bricks per side of an index tile (x and y; a tile is one brick high).
@@ -52,29 +51,6 @@ const MAX_BRICKS: usize = 1 << 29;
 pub(crate) fn floor_index(v: f64) -> i64 {
     let i = v as i64;
     i.saturating_sub(i64::from(i as f64 > v))
-}
-
-/// The levels of what reading the points in a box of voxels touches, each found from the one
-/// before it: the bricks' index entries, their headers (masks and run starts), the offsets of the
-/// filled voxels, the points. See [`Grid::warm_box`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Depth {
-    Entry,
-    Header,
-    Offsets,
-    Points,
-}
-
-impl Depth {
-    /// The level below this one.
-    pub fn deeper(self) -> Option<Depth> {
-        match self {
-            Depth::Entry => Some(Depth::Header),
-            Depth::Header => Some(Depth::Offsets),
-            Depth::Offsets => Some(Depth::Points),
-            Depth::Points => None,
-        }
-    }
 }
 
 /// What the index says about a brick.
@@ -393,126 +369,43 @@ impl Grid {
     /// the piece it covers (usually the whole box).
     #[inline]
     pub fn for_points_in_box(&self, lo: [i64; 3], hi: [i64; 3], hint: ([i64; 3], &Brick), mut f: impl FnMut(Vector3<f64>)) {
-        let side = BRICK as f64 * self.voxel;
-        self.for_pieces(lo, hi, |b, l, h| {
-            let Some(brick) = (if b == hint.0 { Some(hint.1) } else { self.brick(b) }) else { return };
-            let corner = Vector3::new(b[0] as f64, b[1] as f64, b[2] as f64) * side;
-            let first = brick.first_point as usize;
-            Self::for_filled(brick, l, h, |rank| {
-                let at = brick.first_offset as usize + rank;
-                let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
-                for q in &self.points[first + a..first + b] {
-                    f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
-                }
-            });
-        });
-    }
-
-    /// Prefetches the `depth` level of what [`Grid::for_points_in_box`] reads for the same box,
-    /// reading only the levels above it, which earlier calls warmed; whether it asked for anything.
-    /// The hint brick's entry, header and offsets are never asked for: the caller holds the brick
-    /// and warmed its offsets on entering it ([`Grid::warm_offsets`]).
-    pub fn warm_box(&self, lo: [i64; 3], hi: [i64; 3], hint: ([i64; 3], &Brick), depth: Depth) -> bool {
-        let mut asked = false;
-        let inside = |b: [i64; 3]| b[0] == hint.0[0] && b[1] == hint.0[1] && b[2] == hint.0[2];
-        self.for_pieces(lo, hi, |b, l, h| {
-            let inside = inside(b);
-            if inside && depth != Depth::Points {
-                return;
-            }
-            if depth == Depth::Entry {
-                if let Some(l) = self.brick_linear(b) {
-                    prefetch(&self.coarse[l]);
-                    asked = true;
-                }
-                return;
-            }
-            let Some(brick) = (if inside { Some(hint.1) } else { self.brick(b) }) else { return };
-            match depth {
-                Depth::Entry => {}
-                Depth::Header => {
-                    prefetch(brick);
-                    asked = true;
-                }
-                Depth::Offsets => Self::for_filled(brick, l, h, |rank| {
-                    prefetch(&self.offsets[brick.first_offset as usize + rank]);
-                    asked = true;
-                }),
-                Depth::Points => Self::for_filled(brick, l, h, |rank| {
-                    let at = brick.first_offset as usize + rank;
-                    let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
-                    let run = &self.points[brick.first_point as usize + a..brick.first_point as usize + b];
-                    if let (Some(first), Some(last)) = (run.first(), run.last()) {
-                        prefetch(first);
-                        prefetch(last);
-                        asked = true;
-                    }
-                }),
-            }
-        });
-        asked
-    }
-
-    /// Prefetches all of `brick`'s offsets, which every box of points in it reads first.
-    #[inline]
-    pub fn warm_offsets(&self, brick: &Brick) {
-        let filled: u32 = brick.filled.iter().map(|w| w.count_ones()).sum();
-        let start = brick.first_offset as usize;
-        // Every 64 bytes of the run, and its end: each line it covers.
-        for at in (start..=start + filled as usize).step_by(32).chain([start + filled as usize]) {
-            if let Some(offset) = self.offsets.get(at) {
-                prefetch(offset);
-            }
-        }
-    }
-
-    /// Prefetches the index entry of brick `b` (if inside the grid), which [`Grid::entry`] reads.
-    #[inline]
-    pub fn warm_entry(&self, b: [i64; 3]) {
-        if let Some(l) = self.brick_linear(b) {
-            prefetch(&self.coarse[l]);
-        }
-        self.columns.warm(b[0], b[1]);
-    }
-
-    /// Cuts the voxels `lo..=hi` (per axis, clipped to the grid) along brick faces: `f(brick,
-    /// piece lo, piece hi)` per brick the box meets, with the piece in brick-local voxel coordinates.
-    #[inline]
-    fn for_pieces(&self, lo: [i64; 3], hi: [i64; 3], mut f: impl FnMut([i64; 3], [i64; 3], [i64; 3])) {
         let lo: [i64; 3] = std::array::from_fn(|a| lo[a].max(0));
         let hi: [i64; 3] = std::array::from_fn(|a| hi[a].min(self.dims[a] - 1));
         if (0..3).any(|a| lo[a] > hi[a]) {
             return;
         }
+        let side = BRICK as f64 * self.voxel;
         for bz in lo[2] / BRICK..=hi[2] / BRICK {
             for by in lo[1] / BRICK..=hi[1] / BRICK {
                 for bx in lo[0] / BRICK..=hi[0] / BRICK {
                     let b = [bx, by, bz];
+                    let Some(brick) = (if b == hint.0 { Some(hint.1) } else { self.brick(b) }) else { continue };
+                    // The piece in brick-local voxel coordinates.
                     let l: [i64; 3] = std::array::from_fn(|a| lo[a].max(b[a] * BRICK) - b[a] * BRICK);
                     let h: [i64; 3] = std::array::from_fn(|a| hi[a].min(b[a] * BRICK + BRICK - 1) - b[a] * BRICK);
-                    f(b, l, h);
+                    let row = ((1u64 << (h[0] - l[0] + 1)) - 1) << l[0];
+                    let slice = (l[1]..=h[1]).fold(0u64, |m, y| m | row << (BRICK * y));
+                    let corner = Vector3::new(bx as f64, by as f64, bz as f64) * side;
+                    let first = brick.first_point as usize;
+                    // A voxel's rank among the filled ones: the popcount of the words before its own.
+                    let mut before: usize = brick.filled[..l[2] as usize].iter().map(|w| w.count_ones() as usize).sum();
+                    for z in l[2]..=h[2] {
+                        let word = brick.filled[z as usize];
+                        let mut m = word & slice;
+                        while m != 0 {
+                            let bit = m.trailing_zeros();
+                            m &= m - 1;
+                            let rank = before + (word & ((1u64 << bit) - 1)).count_ones() as usize;
+                            let at = brick.first_offset as usize + rank;
+                            let (a, b) = (self.offsets[at] as usize, self.offsets[at + 1] as usize);
+                            for q in &self.points[first + a..first + b] {
+                                f(corner + Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) * self.quantum);
+                            }
+                        }
+                        before += word.count_ones() as usize;
+                    }
                 }
             }
-        }
-    }
-
-    /// Calls `f` with the rank among `brick`'s filled voxels (its entry in the brick's offsets) of
-    /// every filled voxel of the brick-local box `l..=h`, in storage order.
-    #[inline]
-    fn for_filled(brick: &Brick, l: [i64; 3], h: [i64; 3], mut f: impl FnMut(usize)) {
-        let row = ((1u64 << (h[0] - l[0] + 1)) - 1) << l[0];
-        let slice = (l[1]..=h[1]).fold(0u64, |m, y| m | row << (BRICK * y));
-        // A voxel's rank among the filled ones: the popcount of the words before its own.
-        let mut before: usize = brick.filled[..l[2] as usize].iter().map(|w| w.count_ones() as usize).sum();
-        for z in l[2]..=h[2] {
-            let word = brick.filled[z as usize];
-            let mut m = word & slice;
-            while m != 0 {
-                let bit = m.trailing_zeros();
-                m &= m - 1;
-                f(before + (word & ((1u64 << bit) - 1)).count_ones() as usize);
-            }
-            before += word.count_ones() as usize;
         }
     }
 

@@ -9,8 +9,6 @@
 //!   clearance and column tops ([`grid`], [`dda`], [`columns`]) whose occupancy is dilated by τ, an exact ray–ball test in the first set
 //!   voxels (so the range is the rule's exact first range, not a sample), then sub-voxel
 //!   refinement ([`refine`]) against precomputed local planes ([`planes`]);
-//! - [`SurfaceMap::march_many`], the same for many rays at once, several in flight per thread so
-//!   their cache misses overlap ([`batch`]);
 //! - [`SurfaceMap::march_reference`], the rule by k-d tree sphere tracing ([`reference`]), for
 //!   tests and as the benchmark's baseline.
 //!
@@ -27,7 +25,6 @@
 //! Coordinates inside are relative to the grid corner (f64), so UTM-sized site offsets cost no
 //! precision.
 
-mod batch;
 mod clearance;
 mod columns;
 pub mod config;
@@ -36,7 +33,6 @@ pub mod dtm;
 mod grid;
 pub mod outcome;
 mod planes;
-mod prefetch;
 pub mod reference;
 mod refine;
 
@@ -181,13 +177,10 @@ impl SurfaceMap {
             Ok(r) => r,
             Err(outcome) => return outcome,
         };
-        let hit = dda::first_hit(&self.grid, &ray.o, &ray.d, self.config.hit_threshold, ray.t0, ray.t1);
-        self.finish(&ray, hit.map(|hit| self.refined(&ray, hit)))
-    }
-
-    /// The coarse hit at range `t` caused by map point `p` (grid coordinates), refined ([`refine`]).
-    fn refined(&self, ray: &Prepared, (t, p): (f64, Vector3<f64>)) -> RayHit {
-        refine::refine(&ray.o, &ray.d, t, &p, self.config.hit_threshold, |q| self.planes.at(q))
+        let tau = self.config.hit_threshold;
+        let hit = dda::first_hit(&self.grid, &ray.o, &ray.d, tau, ray.t0, ray.t1)
+            .map(|(t, p)| refine::refine(&ray.o, &ray.d, t, &p, tau, |q| self.planes.at(q)));
+        self.finish(&ray, hit)
     }
 
     /// The paper's rule by k-d tree sphere tracing (see [`reference`]); builds the tree on first use.
