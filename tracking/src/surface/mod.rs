@@ -17,9 +17,9 @@
 //! [`SurfaceMap::normal_at`].
 //!
 //! Memory (see [`SurfaceMap::memory_bytes`]): about 8 bytes per point for the points and their
-//! voxel offsets, plus 136 bytes per non-empty 0.8 m brick, plus ~37 bytes per plane cell, plus
+//! voxel offsets, plus 136 bytes per non-empty 0.8 m brick, plus ~31 bytes per plane cell, plus
 //! the coarse index (4 bytes per brick of the bounds) and DTM; on the synthetic small site
-//! (0.57 M points) that is ≈ 68 bytes per map point, on the paper-scale site (11.6 M) ≈ 15. The reference's k-d tree,
+//! (0.57 M points) that is ≈ 51 bytes per map point, on the paper-scale site (11.6 M) ≈ 12. The reference's k-d tree,
 //! built only when first used, adds ~40 bytes per point.
 //!
 //! Coordinates inside are relative to the grid corner (f64), so UTM-sized site offsets cost no
@@ -32,6 +32,7 @@ mod dda;
 pub mod dtm;
 mod grid;
 pub mod outcome;
+mod plane_table;
 mod planes;
 pub mod reference;
 mod refine;

@@ -4,18 +4,17 @@
 //! march, so the map is cut into cubic cells of side `2·normal_radius/3`, each cell keeps the
 //! first and second moments of its points, and each cell's plane is the PCA of the moments of its
 //! 3×3×3 block: the points of a cube of side `2·normal_radius` around the cell, i.e. roughly the
-//! points within `normal_radius` of anything in the cell. A lookup is one hash probe.
+//! points within `normal_radius` of anything in the cell. A lookup is one probe of a
+//! [`PlaneTable`], mostly one cache miss.
 //!
-//! Memory: one [`Plane`] (28 bytes) plus a hash slot per occupied cell; the moments are
+//! Memory: see [`super::plane_table`] (~30 bytes per cell with a plane); the moments are
 //! transient.
-
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 
 use super::grid::floor_index;
+use super::plane_table::PlaneTable;
 
 /// A fitted local plane, in grid coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,30 +82,10 @@ impl Moments {
     }
 }
 
-/// A multiply-xorshift hasher for the packed cell keys (std's SipHash is 3× slower here and
-/// the keys are not attacker-chosen in a way that matters: they come from the map).
-#[derive(Default)]
-pub(crate) struct CellHasher(u64);
-
-impl Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    fn write_u64(&mut self, k: u64) {
-        let h = (self.0 ^ k).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        self.0 = h ^ (h >> 29);
-    }
-}
-
 /// Cells of side `cell` with their block planes.
 pub(crate) struct PlaneCells {
     cell: f64,
-    planes: HashMap<u64, Plane, BuildHasherDefault<CellHasher>>,
+    planes: PlaneTable,
 }
 
 const BITS: u32 = 21;
@@ -128,7 +107,7 @@ impl PlaneCells {
             }
         }
         drop(keyed);
-        let planes = cells
+        let planes: Vec<([i64; 3], Plane)> = cells
             .par_iter()
             .filter_map(|&(k, _)| {
                 let c = Self::unpack(k);
@@ -143,10 +122,10 @@ impl PlaneCells {
                         }
                     }
                 }
-                m.plane().map(|p| (k, p))
+                m.plane().map(|p| (c, p))
             })
             .collect();
-        PlaneCells { cell, planes }
+        PlaneCells { cell, planes: PlaneTable::new(&planes) }
     }
 
     fn key_of(cell: f64, p: &Vector3<f64>) -> u64 {
@@ -173,7 +152,7 @@ impl PlaneCells {
         }
         let f = p / self.cell;
         let c = [0, 1, 2].map(|a| floor_index(f[a]).clamp(0, MASK));
-        let get = |c: [i64; 3]| Self::pack(c).and_then(|k| self.planes.get(&k).copied());
+        let get = |c: [i64; 3]| Self::pack(c).and_then(|_| self.planes.get(c));
         if let Some(plane) = get(c) {
             return Some(plane);
         }
@@ -205,9 +184,9 @@ impl PlaneCells {
         self.planes.len()
     }
 
-    /// Approximate bytes held (entries plus the hash table's control bytes and slack).
+    /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.planes.capacity() * (std::mem::size_of::<(u64, Plane)>() + 1)
+        self.planes.memory_bytes()
     }
 }
 
