@@ -5,7 +5,9 @@
 //! `cargo run --release -p sitetwin-registration --example register_files -- SOURCE TARGET GT.txt [VOXEL]`
 //!
 //! The prior is 10° / 10 m (the synthetic site's GPS-level start); `SITETWIN_FINE=points` or
-//! `SITETWIN_FINE=map:CELL` overrides the automatic choice of fine target.
+//! `SITETWIN_FINE=map:CELL` overrides the automatic choice of fine target, `SITETWIN_KERNEL=distance`
+//! (the kernel scaled by the correspondence distance) or `SITETWIN_KERNEL=SIGMAS` (adaptive, that many
+//! robust σ) the kernel's scale.
 
 use std::path::Path;
 use std::time::Instant;
@@ -14,6 +16,7 @@ use sitetwin_registration::fine::FineTarget;
 use sitetwin_registration::io::read_file;
 use sitetwin_registration::metrics::evaluate_thresholds;
 use sitetwin_registration::pipeline::{align, centroid, Settings, VoxelSize};
+use sitetwin_registration::residual_scale::KernelScale;
 use sitetwin_registration::pose::{orthonormalise, parse_matrix4, pose_error, transform_point, Prior};
 use sitetwin_registration::search::KdTree;
 
@@ -37,6 +40,11 @@ fn main() {
         Ok("points") => settings.fine = FineTarget::Points,
         Ok(v) if v.starts_with("map:") => settings.fine = FineTarget::PlaneMap(v[4..].parse().unwrap_or_else(|_| fail("map:CELL needs a number"))),
         _ => {}
+    }
+    match std::env::var("SITETWIN_KERNEL").as_deref() {
+        Ok("distance") => settings.icp_kernel_scale = KernelScale::Distance,
+        Ok(v) => settings.icp_kernel_scale = KernelScale::Adaptive { sigmas: v.parse().unwrap_or_else(|_| fail("SITETWIN_KERNEL must be `distance` or a number")) },
+        Err(_) => {}
     }
     let t1 = Instant::now();
     let r = align(&source.points, &target.points, &settings, &mut |_, _| {}).unwrap_or_else(|e| fail(&e.to_string()));

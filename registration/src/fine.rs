@@ -168,8 +168,8 @@ pub fn run_coarse_while(
     let target = clouds.coarse.unwrap_or(&points);
     let mut done: Option<IcpResult> = None;
     for (i, &d) in params.distances[..params.distances.len() - 1].iter().enumerate() {
-        let t = done.as_ref().map_or(*init, |r| r.transform);
-        let r = icp_to(clouds.src_down, target, &t, &IcpParams { distances: vec![d], ..params.clone() })?;
+        let (t, kernel_start) = done.as_ref().map_or((*init, params.kernel_start), |r| (r.transform, Some(r.kernel_scale)));
+        let r = icp_to(clouds.src_down, target, &t, &IcpParams { distances: vec![d], kernel_start, ..params.clone() })?;
         if !r.stages.last().is_some_and(|s| keep(i, s)) {
             return Ok(Coarse::Abandoned);
         }
@@ -202,24 +202,25 @@ pub fn run_fine(
     if params.distances.is_empty() {
         return Err(RegistrationError::InvalidParameter("ICP distances must be positive numbers".into()));
     }
-    let with = |d: &[f64]| IcpParams { distances: d.to_vec(), ..params.clone() };
+    // Each piece continues from the last one's transform and kernel scale.
+    let with = |d: &[f64], kernel_start: Option<f64>| IcpParams { distances: d.to_vec(), kernel_start, ..params.clone() };
     let points = point_target(clouds, normals, params.method);
-    let t = coarse.as_ref().map_or(*init, |r| r.transform);
+    let (t, start) = coarse.as_ref().map_or((*init, params.kernel_start), |r| (r.transform, Some(r.kernel_scale)));
     let (coarse, last) = match map {
-        None => (coarse, icp_to(clouds.src, &points, &t, &with(&params.distances[params.distances.len() - 1..]))?),
+        None => (coarse, icp_to(clouds.src, &points, &t, &with(&params.distances[params.distances.len() - 1..], start))?),
         Some(map) => {
             let mid = &params.distances[params.distances.len() - 1..];
             let sample = stride_sample(clouds.src, MID_SAMPLE_POINTS);
             let mut stages: Vec<_> = coarse.into_iter().flat_map(|r| r.stages).collect();
-            let r = icp_to(&sample, &points, &t, &with(mid))?;
+            let r = icp_to(&sample, &points, &t, &with(mid, start))?;
             stages.extend(r.stages);
             // The map stages converge on the sample first, so the last stage, on every source
             // point, starts settled and takes a few iterations instead of tens.
             let fine: Vec<f64> = MAP_DISTANCES_CELLS.iter().map(|c| c * map.cell()).collect();
             let target = MapWithPoints { map, points: &points };
-            let r = icp_to(&sample, &target, &r.transform, &with(&fine))?;
+            let r = icp_to(&sample, &target, &r.transform, &with(&fine, Some(r.kernel_scale)))?;
             stages.extend(r.stages);
-            let last = icp_to(clouds.src, &target, &r.transform, &with(&fine[fine.len() - 1..]))?;
+            let last = icp_to(clouds.src, &target, &r.transform, &with(&fine[fine.len() - 1..], Some(r.kernel_scale)))?;
             (Some(IcpResult { stages, ..r }), last)
         }
     };

@@ -2,12 +2,18 @@
 //!
 //! Each iteration: every source point (moved by the current estimate) looks up its nearest target
 //! point in parallel (rayon over the k-d tree); pairs farther than the current maximum correspondence
-//! distance are dropped; the rest are weighted by the robust kernel (scale = `kernel_ratio` × that
-//! distance) and one step is solved — point-to-plane (Gauss–Newton on the target normals) or
-//! point-to-point (weighted Umeyama). The distance follows a **coarse-to-fine schedule**: each entry
-//! of `distances` runs until the convergence criteria hold, then the next, smaller one starts from
-//! there. A start a metre off converges because the first distance sees a metre; the last one sets
-//! the accuracy, because far pairs no longer pull.
+//! distance are dropped; the rest are weighted by the robust kernel and one step is solved —
+//! point-to-plane (Gauss–Newton on the target normals) or point-to-point (weighted Umeyama). The
+//! distance follows a **coarse-to-fine schedule**: each entry of `distances` runs until the
+//! convergence criteria hold, then the next, smaller one starts from there. A start a metre off
+//! converges because the first distance sees a metre; the last one sets the accuracy, because far
+//! pairs no longer pull.
+//!
+//! The kernel's scale is by default measured from the residuals ([`KernelScale::Adaptive`],
+//! [`crate::residual_scale`]): a few robust σ of the previous iteration's residuals, never more
+//! than `kernel_ratio` × the stage's distance, carried from stage to stage. A fixed scale of the
+//! distance ([`KernelScale::Distance`]) lets pairs on the wrong surface pull with nearly full
+//! weight until the last stage, which tilted sparse-target registrations by tenths of a degree.
 //!
 //! Stopping (as Open3D's `ICPConvergenceCriteria`, whose "relative" tolerances are absolute changes):
 //! a stage ends when fitness and inlier RMSE of the correspondence set both change by less than their
@@ -22,6 +28,7 @@ use crate::error::{RegistrationError, Result};
 use crate::estimation::{weighted_rigid, PlaneSystem};
 use crate::pose::{rotation_angle, transform_point};
 use crate::normals::LazyNormals;
+use crate::residual_scale::{KernelScale, ResidualHistogram};
 use crate::robust_kernel::RobustKernel;
 use crate::search::{KdTree, NearGrid, PlaneMap};
 
@@ -59,10 +66,17 @@ pub struct IcpParams {
     /// Maximum correspondence distances, coarse to fine, metres (default `[2.0, 1.0, 0.5, 0.25]`; the
     /// pipeline uses 4, 2, 1 and 0.5 voxels).
     pub distances: Vec<f64>,
-    /// Robust kernel; its scale is replaced by `kernel_ratio` × the stage's distance (default Tukey).
+    /// Robust kernel; its scale is replaced as `kernel_scale` says (default Tukey).
     pub kernel: RobustKernel,
-    /// Kernel scale relative to the stage's distance (default 1.0).
+    /// Kernel scale relative to the stage's distance: the scale itself with
+    /// [`KernelScale::Distance`], its upper bound with [`KernelScale::Adaptive`] (default 1.0).
     pub kernel_ratio: f64,
+    /// How the kernel's scale is set (default adaptive, Tukey's 4.685 σ).
+    pub kernel_scale: KernelScale,
+    /// The adaptive scale the first iteration starts from (metres; capped by the first stage's
+    /// bound): [`IcpResult::kernel_scale`] of the run this one continues, when a schedule runs in
+    /// pieces. `None`: the bound.
+    pub kernel_start: Option<f64>,
     /// Per-stage stopping rule.
     pub criteria: ConvergenceCriteria,
 }
@@ -74,6 +88,8 @@ impl Default for IcpParams {
             distances: vec![2.0, 1.0, 0.5, 0.25],
             kernel: RobustKernel::Tukey(1.0),
             kernel_ratio: 1.0,
+            kernel_scale: KernelScale::default(),
+            kernel_start: None,
             criteria: ConvergenceCriteria::default(),
         }
     }
@@ -119,6 +135,8 @@ pub struct IcpResult {
     /// Conditioning of the last point-to-plane system (smallest/largest scaled eigenvalue; 1 for
     /// point-to-point, where it is not computed). Near 0: some motion is unconstrained.
     pub conditioning: f64,
+    /// The kernel scale the next iteration would have used, metres (see [`IcpParams::kernel_start`]).
+    pub kernel_scale: f64,
 }
 
 impl IcpResult {
@@ -268,20 +286,33 @@ pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>,
     let mut t = *init;
     let mut stages = Vec::new();
     let mut conditioning = 1.0;
+    let mut scale = params.kernel_start;
     for &dist in &params.distances {
-        let kernel = params.kernel.with_scale(params.kernel_ratio * dist);
+        let bound = params.kernel_ratio * dist;
+        let mut kernel_scale = scale.map_or(bound, |s| s.min(bound));
         let (mut prev_fit, mut prev_rmse) = (-1.0, -1.0);
         let mut stage = IcpStage { distance: dist, iterations: 0, converged: false, fitness: 0.0, inlier_rmse: 0.0 };
         let mut last_step = (f64::INFINITY, f64::INFINITY);
         for _ in 0..params.criteria.max_iterations {
+            let kernel = params.kernel.with_scale(kernel_scale);
             let (pairs, system) = match params.method {
                 IcpMethod::PointToPlane => (Vec::new(), Some(plane_system(src, target, &t, dist, &kernel))),
                 IcpMethod::PointToPoint => (correspondences(src, target, &t, dist), None),
             };
             let (count, sum_sq) = match &system {
-                Some(s) => (s.1, s.2),
+                Some(s) => (s.count, s.sum_sq),
                 None => (pairs.len(), pairs.iter().map(|x| x.1.dist_sq).sum::<f64>()),
             };
+            if let KernelScale::Adaptive { sigmas } = params.kernel_scale {
+                kernel_scale = match &system {
+                    Some(s) => s.residuals.kernel_scale(sigmas, bound),
+                    None => {
+                        let mut h = ResidualHistogram::new(dist);
+                        pairs.iter().for_each(|x| h.add(x.1.dist_sq.sqrt()));
+                        h.kernel_scale(sigmas, bound)
+                    }
+                };
+            }
             let fit = count as f64 / src.len() as f64;
             let rmse = if count == 0 { 0.0 } else { (sum_sq / count as f64).sqrt() };
             stage.fitness = fit;
@@ -294,7 +325,7 @@ pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>,
             prev_rmse = rmse;
             stage.iterations += 1;
             let delta = match system {
-                Some((system, _, _)) => match system.solve() {
+                Some(IterationSums { system, .. }) => match system.solve() {
                     Some(s) => {
                         conditioning = s.conditioning;
                         s.delta.to_homogeneous()
@@ -328,8 +359,10 @@ pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>,
             stage.converged = true;
         }
         stages.push(stage);
+        scale = Some(kernel_scale);
     }
-    Ok(IcpResult { transform: t, stages, conditioning })
+    let kernel_scale = scale.unwrap_or(params.kernel_ratio * params.distances[params.distances.len() - 1]);
+    Ok(IcpResult { transform: t, stages, conditioning, kernel_scale })
 }
 
 /// Every source point moved by `t` with its correspondence within `dist` (point-to-point needs them
@@ -345,23 +378,50 @@ fn correspondences(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64
     }
 }
 
-/// The point-to-plane system of one iteration, with the number of correspondences and the sum of
-/// their squared distances, summed per thread and merged: no correspondence list is held (at 18 M
-/// source points it would take 1.5 GB per iteration).
-fn plane_system(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64, kernel: &RobustKernel) -> (PlaneSystem, usize, f64) {
+/// What one point-to-plane iteration sums over its correspondences.
+struct IterationSums {
+    /// The weighted normal equations.
+    system: PlaneSystem,
+    /// Correspondences within the distance.
+    count: usize,
+    /// Sum of their squared distances.
+    sum_sq: f64,
+    /// Their point-to-plane residuals, for the next iteration's kernel scale.
+    residuals: ResidualHistogram,
+}
+
+impl IterationSums {
+    fn merge(self, other: IterationSums) -> IterationSums {
+        IterationSums {
+            system: self.system.merge(&other.system),
+            count: self.count + other.count,
+            sum_sq: self.sum_sq + other.sum_sq,
+            residuals: self.residuals.merge(&other.residuals),
+        }
+    }
+}
+
+/// The point-to-plane system of one iteration with its counts and residuals, summed per thread and
+/// merged: no correspondence list is held (at 18 M source points it would take 1.5 GB per
+/// iteration).
+fn plane_system(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64, kernel: &RobustKernel) -> IterationSums {
     let reference = transform_point(t, &src[0]);
-    let empty = || (PlaneSystem::new(reference), 0usize, 0.0f64);
-    let add = |(mut system, n, sum): (PlaneSystem, usize, f64), p: &Point3<f64>| {
+    let empty = || IterationSums { system: PlaneSystem::new(reference), count: 0, sum_sq: 0.0, residuals: ResidualHistogram::new(dist) };
+    let add = |mut sums: IterationSums, p: &Point3<f64>| {
         let q = transform_point(t, p);
-        let Some(c) = target.correspond(&q, dist) else { return (system, n, sum) };
+        let Some(c) = target.correspond(&q, dist) else { return sums };
         // A correspondence without a normal counts for fitness but cannot pull.
         if c.normal != Vector3::zeros() {
-            system.add(&q, &c.point, &c.normal, kernel.weight(c.normal.dot(&(q - c.point))));
+            let r = c.normal.dot(&(q - c.point));
+            sums.system.add(&q, &c.point, &c.normal, kernel.weight(r));
+            sums.residuals.add(r);
         }
-        (system, n + 1, sum + c.dist_sq)
+        sums.count += 1;
+        sums.sum_sq += c.dist_sq;
+        sums
     };
     match src.len() < PARALLEL_CHUNK {
         true => src.iter().fold(empty(), add),
-        false => src.par_iter().with_min_len(PARALLEL_CHUNK).fold(empty, add).reduce(empty, |a, b| (a.0.merge(&b.0), a.1 + b.1, a.2 + b.2)),
+        false => src.par_iter().with_min_len(PARALLEL_CHUNK).fold(empty, add).reduce(empty, IterationSums::merge),
     }
 }

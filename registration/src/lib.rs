@@ -29,6 +29,7 @@ pub mod normals;
 pub mod pipeline;
 pub mod pose;
 pub mod ransac;
+pub mod residual_scale;
 pub mod rng;
 pub mod robust_kernel;
 pub mod search;

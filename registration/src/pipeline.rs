@@ -13,7 +13,8 @@
 //! 5. **fpfh** — 33-bin FPFH within 5 voxels, ≤100 neighbours ([`crate::features`]).
 //! 6. **match** — mutual nearest descriptors, gated by the prior ([`crate::correspondence`]).
 //! 7. **ransac** — 3-point RANSAC, inlier distance 1.5 voxels, prior-checked ([`crate::ransac`]).
-//! 8. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, Tukey kernel ([`crate::icp`],
+//! 8. **icp** — point-to-plane ICP, distances 4 → 2 → 1 → ½ voxel, a Tukey kernel scaled from the
+//!    residuals ([`crate::residual_scale`]) ([`crate::icp`],
 //!    schedule and targets in [`crate::fine`]): the coarse stages move the downsampled source against
 //!    the downsampled target (the full target's points when fine registration uses a plane map);
 //!    fine registration then moves **every source point**, against the target's points at ½ voxel
@@ -42,6 +43,7 @@ use crate::metrics::{evaluate_thresholds, Evaluation};
 use crate::normals::{estimate_normals, estimate_normals_with, NormalParams, Orientation};
 use crate::pose::{transform_point, Prior};
 use crate::ransac::{ransac, PriorCheck, RansacParams};
+use crate::residual_scale::KernelScale;
 use crate::robust_kernel::RobustKernel;
 use crate::search::{KdTree, Neighbourhoods, PlaneMap};
 use crate::voxel::voxel_downsample;
@@ -84,6 +86,9 @@ pub struct Settings {
     pub icp_distances_voxels: Vec<f64>,
     /// ICP per-stage criteria (default 1e-6, 1e-6, 30).
     pub icp_criteria: ConvergenceCriteria,
+    /// How ICP's Tukey kernel is scaled (default adaptive: 4.685 robust σ of the residuals, at most
+    /// the stage's distance; [`crate::residual_scale`]).
+    pub icp_kernel_scale: KernelScale,
     /// What fine registration aligns the source to (default [`FineTarget::Auto`]).
     pub fine: FineTarget,
     /// Fitness at one voxel below which the result is not trusted (default 0.2).
@@ -110,6 +115,7 @@ impl Default for Settings {
             icp_method: IcpMethod::PointToPlane,
             icp_distances_voxels: vec![4.0, 2.0, 1.0, 0.5],
             icp_criteria: ConvergenceCriteria::default(),
+            icp_kernel_scale: KernelScale::default(),
             fine: FineTarget::Auto,
             min_fitness: 0.2,
             min_conditioning: 1e-3,
@@ -501,6 +507,8 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         distances: icp_distances,
         kernel: RobustKernel::Tukey(1.0),
         kernel_ratio: 1.0,
+        kernel_scale: settings.icp_kernel_scale,
+        kernel_start: None,
         criteria: settings.icp_criteria,
     };
     let score = |r: &IcpResult| r.stages.last().map_or(0.0, |s| s.fitness);
