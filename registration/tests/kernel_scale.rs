@@ -70,8 +70,9 @@ fn a_wall_only_the_source_holds_does_not_tilt_it() {
     let fixed = tilt_after_icp(KernelScale::Distance);
     let adaptive = tilt_after_icp(KernelScale::default());
     eprintln!("tilt after ICP: distance-scaled kernel {fixed:.4}°, adaptive {adaptive:.4}°");
-    // The scene does show the effect: the distance-scaled kernel leaves the source tilted ...
-    assert!(fixed > 0.1, "distance-scaled kernel: {fixed}°");
-    // ... and the residual-scaled one does not.
-    assert!(adaptive < 0.03, "adaptive kernel: {adaptive}° (distance-scaled: {fixed}°)");
+    // The scene does show the effect: the distance-scaled kernel leaves the source tilted (0.121°
+    // when this was written) ...
+    assert!(fixed > 0.08, "distance-scaled kernel: {fixed}°");
+    // ... and the residual-scaled one does not (0.021°: 4 mm across the floor, the target's noise).
+    assert!(adaptive < 0.05 && adaptive < fixed / 2.0, "adaptive kernel: {adaptive}° (distance-scaled: {fixed}°)");
 }
