@@ -18,7 +18,7 @@ use nalgebra::Point3;
 use super::Correspondence;
 use crate::features::Fpfh;
 use crate::pose::Prior;
-use crate::search::{feature_knn, feature_nn_both};
+use crate::search::{feature_knn, feature_knn_both, feature_nn_both};
 
 /// Matching options.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,12 +87,14 @@ pub fn match_features(src: &[Fpfh], dst: &[Fpfh], params: &MatchParams, gate: Op
             })
             .collect()
     };
-    let fwd = choose(feature_knn(src, dst, k), true);
-    let one_sided: Vec<Correspondence> = fwd.iter().enumerate().filter_map(|(i, j)| j.map(|j| (i, j))).collect();
     if !params.mutual {
-        return one_sided;
+        let fwd = choose(feature_knn(src, dst, k), true);
+        return fwd.iter().enumerate().filter_map(|(i, j)| j.map(|j| (i, j))).collect();
     }
-    let bwd = choose(feature_knn(dst, src, k), false);
+    // Both directions' candidates from one pass over the distances.
+    let (fwd, bwd) = feature_knn_both(src, dst, k);
+    let (fwd, bwd) = (choose(fwd, true), choose(bwd, false));
+    let one_sided: Vec<Correspondence> = fwd.iter().enumerate().filter_map(|(i, j)| j.map(|j| (i, j))).collect();
     let mutual: Vec<Correspondence> = one_sided.iter().copied().filter(|&(i, j)| bwd[j] == Some(i)).collect();
     if mutual.len() >= params.min_mutual { mutual } else { one_sided }
 }

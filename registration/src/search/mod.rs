@@ -14,8 +14,8 @@
 //! - [`ColumnGrid`]: vertical columns of a horizontal grid, each sorted by height; every point within
 //!   a radius by a few binary searches and contiguous scans. Behind [`Neighbourhoods`], the nearest
 //!   points within a radius of every point of a cloud, searched once for both normals and FPFH.
-//! - [`feature_knn`]: exact k-nearest FPFH descriptors by blocked brute force (a GEMM), which
-//!   beats a k-d tree in 33 dimensions.
+//! - [`feature_knn`]: exact k-nearest FPFH descriptors by tiled brute force (a GEMM), which
+//!   beats a k-d tree in 33 dimensions; [`feature_knn_both`] gives both directions from one pass.
 
 pub mod cell_hash;
 mod column_grid;
@@ -28,7 +28,7 @@ mod plane_map;
 mod test_clouds;
 
 pub use column_grid::ColumnGrid;
-pub use feature_knn::{feature_knn, feature_nn_both};
+pub use feature_knn::{feature_knn, feature_knn_both, feature_nn_both, Nearest};
 pub use kdtree::{KdTree, Neighbour};
 pub use near_grid::NearGrid;
 pub use neighbourhoods::Neighbourhoods;
