@@ -401,27 +401,34 @@ impl IterationSums {
     }
 }
 
-/// The point-to-plane system of one iteration with its counts and residuals, summed per thread and
-/// merged: no correspondence list is held (at 18 M source points it would take 1.5 GB per
-/// iteration).
+/// The point-to-plane system of one iteration with its counts and residuals, summed per chunk of
+/// [`PARALLEL_CHUNK`] source points and merged in chunk order: no correspondence list is held (at
+/// 18 M source points it would take 1.5 GB per iteration), and the sums do not depend on the
+/// thread count or on how the pool shared out the work. Each chunk sums into one set of sums in
+/// place: a fold that hands them from point to point copied the 400-byte system at every
+/// correspondence.
 fn plane_system(src: &[Point3<f64>], target: &impl IcpTarget, t: &Matrix4<f64>, dist: f64, kernel: &RobustKernel) -> IterationSums {
     let reference = transform_point(t, &src[0]);
     let empty = || IterationSums { system: PlaneSystem::new(reference), count: 0, sum_sq: 0.0, residuals: ResidualHistogram::new(dist) };
-    let add = |mut sums: IterationSums, p: &Point3<f64>| {
-        let q = transform_point(t, p);
-        let Some(c) = target.correspond(&q, dist) else { return sums };
-        // A correspondence without a normal counts for fitness but cannot pull.
-        if c.normal != Vector3::zeros() {
-            let r = c.normal.dot(&(q - c.point));
-            sums.system.add(&q, &c.point, &c.normal, kernel.weight(r));
-            sums.residuals.add(r);
+    let sum_chunk = |chunk: &[Point3<f64>]| {
+        let mut sums = empty();
+        for p in chunk {
+            let q = transform_point(t, p);
+            let Some(c) = target.correspond(&q, dist) else { continue };
+            // A correspondence without a normal counts for fitness but cannot pull.
+            if c.normal != Vector3::zeros() {
+                let r = c.normal.dot(&(q - c.point));
+                sums.system.add(&q, &c.point, &c.normal, kernel.weight(r));
+                sums.residuals.add(r);
+            }
+            sums.count += 1;
+            sums.sum_sq += c.dist_sq;
         }
-        sums.count += 1;
-        sums.sum_sq += c.dist_sq;
         sums
     };
-    match src.len() < PARALLEL_CHUNK {
-        true => src.iter().fold(empty(), add),
-        false => src.par_iter().with_min_len(PARALLEL_CHUNK).fold(empty, add).reduce(empty, IterationSums::merge),
+    if src.len() < PARALLEL_CHUNK {
+        return sum_chunk(src);
     }
+    let chunks: Vec<IterationSums> = src.par_chunks(PARALLEL_CHUNK).map(sum_chunk).collect();
+    chunks.into_iter().fold(empty(), IterationSums::merge)
 }

@@ -1,0 +1,78 @@
+//! Times the whole pipeline ([`align`]) on a shared registration pair from the identity and the
+//! perturbed start (as `pairs` and `scripts/reg_compare.py` set them up: 10° yaw, 2° tilt, 5 m,
+//! prior 10.5° / 5.5 m), `--runs` times each (default 9): per start the pose error, the median wall
+//! seconds of each stage and of the whole run, and the process's CPU seconds per run (from
+//! /proc/self/stat; on a machine busy with other work it moves much less than the wall time).
+//!
+//! `cargo run --release -p sitetwin-registration --example bench_align -- --pair 3dmatch_indoor --voxel 0.05`
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use sitetwin_registration::pipeline::{Settings, VoxelSize, align, centroid};
+use sitetwin_registration::pose::{Prior, pose_error};
+
+fn arg(name: &str, default: &str) -> String {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned()).unwrap_or_else(|| default.to_string())
+}
+
+/// User + system CPU seconds of this process so far (NaN where /proc is not readable).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<f64> = rest.split_whitespace().skip(11).take(2).filter_map(|x| x.parse().ok()).collect();
+    if f.len() == 2 { (f[0] + f[1]) / 100.0 } else { f64::NAN }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let name = arg("--pair", "3dmatch_indoor");
+    let voxel: f64 = arg("--voxel", "0.05").parse().expect("--voxel: a number");
+    let runs: usize = arg("--runs", "9").parse().expect("--runs: a count");
+    let Some(pair) = common::pair(&name) else { return };
+    let c = centroid(&pair.source);
+    let perturbed = common::perturbed_start(&pair, 10.0, 2.0, Vector3::new(3.0, -4.0, 0.0));
+    for (label, init) in [("identity", None), ("perturbed", Some(perturbed))] {
+        let mut settings = Settings::default().with_voxel(VoxelSize::Fixed(voxel));
+        if let Some(init) = init {
+            settings = settings.with_init(init).with_prior(Prior::new(10.5, 5.5));
+        }
+        let mut stages: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
+        let mut totals = Vec::new();
+        let mut outcome = String::new();
+        let cpu = cpu_seconds();
+        for _ in 0..runs {
+            let start = Instant::now();
+            let r = match align(&pair.source, &pair.target, &settings, &mut |_, _| {}) {
+                Ok(r) => r,
+                Err(e) => {
+                    println!("{name} {label}: {e}");
+                    return;
+                }
+            };
+            totals.push(start.elapsed().as_secs_f64());
+            let mut run: BTreeMap<&'static str, f64> = BTreeMap::new();
+            for s in &r.stages {
+                *run.entry(s.name).or_default() += s.seconds;
+            }
+            for (stage, secs) in run {
+                stages.entry(stage).or_default().push(secs);
+            }
+            let (deg, m) = pose_error(&pair.gt, &r.transform, &c);
+            let iterations: Vec<String> = r.icp.iter().map(|s| s.iterations.to_string()).collect();
+            outcome = format!("{:?} {deg:.3}° {m:.4} m, start {}, ICP iterations {}", r.convergence, r.icp_start, iterations.join("+"));
+        }
+        let cpu = (cpu_seconds() - cpu) / runs as f64;
+        let per_stage: Vec<String> = stages.into_iter().map(|(s, v)| format!("{s}={:.4}", median(v))).collect();
+        println!("{name} {voxel} {label:9} {outcome}");
+        println!("    wall median {:.4} s, CPU {cpu:.4} s per run of {runs}; stages {}", median(totals), per_stage.join(" "));
+    }
+}
