@@ -50,6 +50,15 @@ pub const AXIS_BITS: u32 = 21;
 /// Largest cell index per axis.
 pub const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
 
+/// `v.floor() as i64`, for every input (NaN → 0, saturating beyond the `i64` range), by truncation
+/// and a compare: a baseline x86-64 build has no rounding instruction and calls libm's `floor` out
+/// of line, and the grids take several per query.
+#[inline]
+pub fn floor_index(v: f64) -> i64 {
+    let i = v as i64;
+    i.saturating_sub(i64::from(i as f64 > v))
+}
+
 /// Packs three non-negative cell indices, each at most [`AXIS_MAX`], into one key.
 #[inline]
 pub fn pack(i: i64, j: i64, k: i64) -> u64 {

@@ -26,7 +26,7 @@ use std::collections::HashMap;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
-use super::cell_hash::{grid_bounds, pack, CellHashBuilder, AXIS_MAX};
+use super::cell_hash::{floor_index, grid_bounds, pack, CellHashBuilder, AXIS_MAX};
 use super::Neighbour;
 use crate::error::{RegistrationError, Result};
 
@@ -156,14 +156,14 @@ impl NearGrid {
     #[inline]
     fn cell_of(&self, p: &Point3<f64>) -> [i64; 3] {
         let r = (p.coords - self.anchor) / self.cell;
-        [r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64]
+        [floor_index(r.x), floor_index(r.y), floor_index(r.z)]
     }
 
     /// Sub-cell of a point at `local` (= p − anchor) in cell `c`, as `x·SUB² + y·SUB + z`, clamped
     /// into the cell (rounding can put a point on a cell's far face).
     #[inline]
     fn sub_of(&self, local: &Vector3<f64>, c: &[i64; 3]) -> u8 {
-        let s = |x: f64, i: i64| ((x / self.sub).floor() as i64 - i * SUB).clamp(0, SUB - 1);
+        let s = |x: f64, i: i64| (floor_index(x / self.sub) - i * SUB).clamp(0, SUB - 1);
         (s(local.x, c[0]) * SUB * SUB + s(local.y, c[1]) * SUB + s(local.z, c[2])) as u8
     }
 
@@ -185,7 +185,9 @@ impl NearGrid {
         for i in lo[0].max(0)..=hi[0].min(AXIS_MAX) {
             for j in lo[1].max(0)..=hi[1].min(AXIS_MAX) {
                 for k in lo[2].max(0)..=hi[2].min(AXIS_MAX) {
-                    if [i, j, k] != own {
+                    // Compared per axis: an array compare stored the three indices and read them
+                    // back as one vector, a store-forwarding stall per cell.
+                    if (i, j, k) != (own[0], own[1], own[2]) {
                         self.visit([i, j, k], &query, &mut best);
                     }
                 }
@@ -223,8 +225,8 @@ impl NearGrid {
         // Sub-cells within the best distance so far of the query, per axis, within this cell.
         let reach = best.dist_sq.sqrt();
         let range = |a: usize| {
-            let lo = ((query.local[a] - reach) / self.sub).floor() as i64 - c[a] * SUB;
-            let hi = ((query.local[a] + reach) / self.sub).floor() as i64 - c[a] * SUB;
+            let lo = floor_index((query.local[a] - reach) / self.sub) - c[a] * SUB;
+            let hi = floor_index((query.local[a] + reach) / self.sub) - c[a] * SUB;
             (lo.clamp(0, SUB - 1), hi.clamp(0, SUB - 1))
         };
         let (rx, ry, rz) = (range(0), range(1), range(2));

@@ -24,7 +24,7 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::cell_hash::{grid_bounds, pack, unpack, CellHashBuilder, AXIS_MAX};
+use super::cell_hash::{floor_index, grid_bounds, pack, unpack, CellHashBuilder, AXIS_MAX};
 use crate::error::Result;
 use crate::normals::smallest_eigenvector;
 
@@ -78,7 +78,7 @@ impl PlaneMap {
         let anchor = min - Vector3::repeat(2.0 * cell);
         let key_of = |p: &Point3<f64>| {
             let r = (p.coords - anchor) / cell;
-            pack(r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64)
+            pack(floor_index(r.x), floor_index(r.y), floor_index(r.z))
         };
         let mut order: Vec<(u64, u32)> = points.par_iter().enumerate().map(|(i, p)| (key_of(p), i as u32)).collect();
         order.par_sort_unstable_by_key(|e| e.0);
@@ -141,7 +141,7 @@ impl PlaneMap {
     #[inline]
     pub fn plane_of(&self, q: &Point3<f64>) -> Option<PlaneMatch> {
         let r = (q.coords - self.anchor) / self.cell;
-        let (i, j, k) = (r.x.floor() as i64, r.y.floor() as i64, r.z.floor() as i64);
+        let (i, j, k) = (floor_index(r.x), floor_index(r.y), floor_index(r.z));
         if !((0..=AXIS_MAX).contains(&i) && (0..=AXIS_MAX).contains(&j) && (0..=AXIS_MAX).contains(&k)) {
             return None;
         }
