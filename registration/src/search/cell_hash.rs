@@ -105,6 +105,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn floor_index_is_floor_for_every_kind_of_input() {
+        let values = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999_999, -2.000_000_001, 1e-300, -1e-300, 4.5e15, -4.5e15, 9.3e18, -9.3e18];
+        let special = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN, f64::MIN_POSITIVE];
+        for v in values.into_iter().chain(special) {
+            assert_eq!(floor_index(v), v.floor() as i64, "{v}");
+        }
+    }
+
+    #[test]
     fn packed_keys_are_distinct_and_hash_apart() {
         let mut map: HashMap<u64, (i64, i64, i64), CellHashBuilder> = HashMap::default();
         for i in [0, 1, 2, AXIS_MAX] {
