@@ -82,8 +82,9 @@ impl Lists {
         }
     }
 
+    /// Inserts unconditionally (the caller tested the bar); returns the new bar.
     #[inline(never)]
-    fn insert(&mut self, at: usize, index: u32, d: f32) {
+    fn insert(&mut self, at: usize, index: u32, d: f32) -> f32 {
         let k = self.k;
         let n = self.len[at] as usize;
         let list = &mut self.entries[at * k..(at + 1) * k];
@@ -100,6 +101,7 @@ impl Lists {
         if kept == k {
             self.bar[at] = list[k - 1].0;
         }
+        self.bar[at]
     }
 
     fn list(&self, at: usize) -> &[(f32, u32)] {
@@ -116,49 +118,52 @@ fn squared_norms(f: &[Fpfh]) -> Vec<f32> {
 }
 
 /// Offers query `i` (squared norm `an`) at its distances to the references `j0..` (their dot
-/// products `dots` and squared norms `rn`) to its row list and, when given, to their column lists
-/// (indexed from `j0`). Distances go in lanes tested against the bars as they stood before the lane
-/// (a vector compare); only the distances that beat their bar are offered (the bars only fall, so
-/// one that did not beat it then cannot later), the row's in order, re-tested against its bar as
-/// each insertion lowers it; each column's bar is its own and is tested once.
+/// products `dots` and squared norms `rn`) to its row list and, with `COLUMNS`, to their column
+/// lists (indexed from `j0`). Distances go in lanes tested against the bars as they stood before
+/// the lane (a vector compare); only the distances that beat their bar are offered (the bars only
+/// fall, so one that did not beat it then cannot later), the row's in order, re-tested against its
+/// bar as each insertion lowers it; each column's bar is its own and is tested once.
 #[inline]
-fn scan_row(an: f32, i: usize, dots: &[f32], rn: &[f32], j0: usize, rows: &mut Lists, mut cols: Option<&mut Lists>) {
+fn scan_row<const COLUMNS: bool>(an: f32, i: usize, dots: &[f32], rn: &[f32], j0: usize, rows: &mut Lists, cols: &mut Lists) {
     let distance = |dot: f32, bn: f32| (an + bn - 2.0 * dot).max(0.0);
+    let mut row_bar = rows.bar[i];
     let (lanes, tail) = dots.as_chunks::<LANES>();
     let (norms, _) = rn.as_chunks::<LANES>();
     for (l, (dots, norms)) in lanes.iter().zip(norms).enumerate() {
         let j = l * LANES;
-        let bars: [f32; LANES] = match &cols {
-            Some(cols) => cols.bar[j..j + LANES].as_chunks::<LANES>().0[0],
-            None => [f32::NEG_INFINITY; LANES],
-        };
-        let row_bar = rows.bar[i];
         let mut d = [0f32; LANES];
-        let (mut to_row, mut to_col) = (0u32, 0u32);
         for x in 0..LANES {
             d[x] = distance(dots[x], norms[x]);
-            to_row |= u32::from(d[x] < row_bar) << x;
-            to_col |= u32::from(d[x] < bars[x]) << x;
+        }
+        let mut to_row = 0u32;
+        for (x, &d) in d.iter().enumerate() {
+            to_row |= u32::from(d < row_bar) << x;
+        }
+        let mut to_col = 0u32;
+        if COLUMNS {
+            for (x, (&d, &bar)) in d.iter().zip(&cols.bar[j..j + LANES]).enumerate() {
+                to_col |= u32::from(d < bar) << x;
+            }
         }
         // In lane order for the row, whose bar falls as it takes some.
         while to_row != 0 {
             let x = to_row.trailing_zeros() as usize;
-            rows.offer(i, (j0 + j + x) as u32, d[x]);
+            if d[x] < row_bar {
+                row_bar = rows.insert(i, (j0 + j + x) as u32, d[x]);
+            }
             to_row &= to_row - 1;
         }
-        if let Some(cols) = cols.as_deref_mut() {
-            while to_col != 0 {
-                let x = to_col.trailing_zeros() as usize;
-                cols.insert(j + x, i as u32, d[x]);
-                to_col &= to_col - 1;
-            }
+        while to_col != 0 {
+            let x = to_col.trailing_zeros() as usize;
+            cols.insert(j + x, i as u32, d[x]);
+            to_col &= to_col - 1;
         }
     }
     let start = lanes.len() * LANES;
     for (x, &dot) in tail.iter().enumerate() {
         let (j, d) = (start + x, distance(dot, rn[start + x]));
         rows.offer(i, (j0 + j) as u32, d);
-        if let Some(cols) = cols.as_deref_mut() {
+        if COLUMNS {
             cols.offer(j, i as u32, d);
         }
     }
@@ -192,7 +197,10 @@ fn scan(queries: &[Fpfh], refs: &[Fpfh], k: usize, columns: bool) -> (Vec<Neares
                 dots.columns_mut(0, block).gemm(1.0, &r, &q.columns(i0, block), 0.0);
                 for (c, i) in (i0..i0 + block).enumerate() {
                     let col = &dots.as_slice()[c * width..(c + 1) * width];
-                    scan_row(qn[i], i, col, rn, j0, &mut rows, columns.then_some(&mut cols));
+                    match columns {
+                        true => scan_row::<true>(qn[i], i, col, rn, j0, &mut rows, &mut cols),
+                        false => scan_row::<false>(qn[i], i, col, rn, j0, &mut rows, &mut cols),
+                    }
                 }
             }
             (rows, cols)
