@@ -2,13 +2,15 @@
 //! perturbed start (as `pairs` and `scripts/reg_compare.py` set them up: 10° yaw, 2° tilt, 5 m,
 //! prior 10.5° / 5.5 m), `--runs` times each (default 9): per start the pose error, the median wall
 //! seconds of each stage and of the whole run, and the process's CPU seconds per run (from
-//! /proc/self/stat; on a machine busy with other work it moves much less than the wall time).
+//! /proc/self/stat; on a machine busy with other work it moves much less than the wall time). A
+//! hash of the transform's bits says whether a change kept the answer bit for bit.
 //!
 //! `cargo run --release -p sitetwin-registration --example bench_align -- --pair 3dmatch_indoor --voxel 0.05`
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 use std::collections::BTreeMap;
+use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -68,7 +70,15 @@ fn main() {
             }
             let (deg, m) = pose_error(&pair.gt, &r.transform, &c);
             let iterations: Vec<String> = r.icp.iter().map(|s| s.iterations.to_string()).collect();
-            outcome = format!("{:?} {deg:.3}° {m:.4} m, start {}, ICP iterations {}", r.convergence, r.icp_start, iterations.join("+"));
+            let mut bits = DefaultHasher::new();
+            r.transform.iter().for_each(|v| v.to_bits().hash(&mut bits));
+            outcome = format!(
+                "{:?} {deg:.3}° {m:.4} m, start {}, ICP iterations {}, transform hash {:016x}",
+                r.convergence,
+                r.icp_start,
+                iterations.join("+"),
+                bits.finish()
+            );
         }
         let cpu = (cpu_seconds() - cpu) / runs as f64;
         let per_stage: Vec<String> = stages.into_iter().map(|(s, v)| format!("{s}={:.4}", median(v))).collect();
