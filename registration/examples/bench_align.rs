@@ -6,6 +6,8 @@
 //! hash of the transform's bits says whether a change kept the answer bit for bit.
 //!
 //! `cargo run --release -p sitetwin-registration --example bench_align -- --pair 3dmatch_indoor --voxel 0.05`
+#[path = "bench_common/mod.rs"]
+mod bench_common;
 #[path = "../tests/common/mod.rs"]
 mod common;
 
@@ -13,32 +15,13 @@ use std::collections::BTreeMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::Instant;
 
+use bench_common::{cpu_seconds, median, pair_voxel_runs};
 use nalgebra::Vector3;
 use sitetwin_registration::pipeline::{Settings, VoxelSize, align, centroid};
 use sitetwin_registration::pose::{Prior, pose_error};
 
-fn arg(name: &str, default: &str) -> String {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned()).unwrap_or_else(|| default.to_string())
-}
-
-/// User + system CPU seconds of this process so far (NaN where /proc is not readable).
-fn cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<f64> = rest.split_whitespace().skip(11).take(2).filter_map(|x| x.parse().ok()).collect();
-    if f.len() == 2 { (f[0] + f[1]) / 100.0 } else { f64::NAN }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn main() {
-    let name = arg("--pair", "3dmatch_indoor");
-    let voxel: f64 = arg("--voxel", "0.05").parse().expect("--voxel: a number");
-    let runs: usize = arg("--runs", "9").parse().expect("--runs: a count");
+    let (name, voxel, runs) = pair_voxel_runs(9);
     let Some(pair) = common::pair(&name) else { return };
     let c = centroid(&pair.source);
     let perturbed = common::perturbed_start(&pair, 10.0, 2.0, Vector3::new(3.0, -4.0, 0.0));

@@ -4,12 +4,12 @@
 //! of them: a faster matcher must print the same count and hash.
 //!
 //! `cargo run --release -p sitetwin-registration --example bench_match -- --pair 3dmatch_indoor --voxel 0.05`
+#[path = "bench_common/mod.rs"]
+mod bench_common;
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use std::hash::{DefaultHasher, Hash, Hasher};
-use std::time::Instant;
-
+use bench_common::{pair_voxel_runs, timed};
 use nalgebra::{Point3, Vector3};
 use sitetwin_registration::correspondence::matching::Gate;
 use sitetwin_registration::correspondence::{MatchParams, match_features};
@@ -19,38 +19,10 @@ use sitetwin_registration::pipeline::centroid;
 use sitetwin_registration::pose::{Prior, transform_point};
 use sitetwin_registration::search::Neighbourhoods;
 use sitetwin_registration::voxel::voxel_downsample;
-
-fn arg(name: &str, default: &str) -> String {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned()).unwrap_or_else(|| default.to_string())
-}
-
-/// User + system CPU seconds of this process so far (NaN where /proc is not readable).
-fn cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<f64> = rest.split_whitespace().skip(11).take(2).filter_map(|x| x.parse().ok()).collect();
-    if f.len() == 2 { (f[0] + f[1]) / 100.0 } else { f64::NAN }
-}
-
-/// Median wall seconds of `runs` calls of `f`, and CPU seconds per call.
-fn median(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
-    let cpu = cpu_seconds();
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    (t[t.len() / 2], (cpu_seconds() - cpu) / runs as f64)
-}
+use std::hash::{DefaultHasher, Hash, Hasher};
 
 fn main() {
-    let name = arg("--pair", "3dmatch_indoor");
-    let voxel: f64 = arg("--voxel", "0.05").parse().expect("--voxel: a number");
-    let runs: usize = arg("--runs", "15").parse().expect("--runs: a count");
+    let (name, voxel, runs) = pair_voxel_runs(15);
     let Some(pair) = common::pair(&name) else { return };
     let init = common::perturbed_start(&pair, 10.0, 2.0, Vector3::new(3.0, -4.0, 0.0));
     let origin = centroid(&pair.target);
@@ -74,7 +46,7 @@ fn main() {
         let corr = match_features(&src_f, &dst_f, &mp, gate);
         let mut h = DefaultHasher::new();
         corr.hash(&mut h);
-        let (wall, cpu) = median(runs, || {
+        let (wall, cpu) = timed(runs, || {
             std::hint::black_box(match_features(&src_f, &dst_f, &mp, gate));
         });
         println!("  {label:8} {wall:.4} / {cpu:.4}  {} correspondences, hash {:016x}", corr.len(), h.finish());
