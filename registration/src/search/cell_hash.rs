@@ -50,6 +50,15 @@ pub const AXIS_BITS: u32 = 21;
 /// Largest cell index per axis.
 pub const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
 
+/// `v.floor() as i64`, for every input (NaN → 0, saturating beyond the `i64` range), by truncation
+/// and a compare: a baseline x86-64 build has no rounding instruction and calls libm's `floor` out
+/// of line, and the grids take several per query.
+#[inline]
+pub fn floor_index(v: f64) -> i64 {
+    let i = v as i64;
+    i.saturating_sub(i64::from(i as f64 > v))
+}
+
 /// Packs three non-negative cell indices, each at most [`AXIS_MAX`], into one key.
 #[inline]
 pub fn pack(i: i64, j: i64, k: i64) -> u64 {
@@ -94,6 +103,15 @@ mod tests {
     use std::collections::HashMap;
 
     use super::*;
+
+    #[test]
+    fn floor_index_is_floor_for_every_kind_of_input() {
+        let values = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999_999, -2.000_000_001, 1e-300, -1e-300, 4.5e15, -4.5e15, 9.3e18, -9.3e18];
+        let special = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN, f64::MIN_POSITIVE];
+        for v in values.into_iter().chain(special) {
+            assert_eq!(floor_index(v), v.floor() as i64, "{v}");
+        }
+    }
 
     #[test]
     fn packed_keys_are_distinct_and_hash_apart() {
