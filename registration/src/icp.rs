@@ -280,6 +280,14 @@ pub fn icp_to(src: &[Point3<f64>], target: &impl IcpTarget, init: &Matrix4<f64>,
     if params.criteria.max_iterations == 0 {
         return Err(RegistrationError::InvalidParameter("ICP max_iterations must be at least 1".into()));
     }
+    if let KernelScale::Adaptive { sigmas } = params.kernel_scale {
+        if !(sigmas.is_finite() && sigmas > 0.0) {
+            return Err(RegistrationError::InvalidParameter(format!("ICP's adaptive kernel needs a positive number of sigmas, got {sigmas}")));
+        }
+    }
+    if params.kernel_start.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        return Err(RegistrationError::InvalidParameter("ICP's starting kernel scale must be a positive number of metres".into()));
+    }
     if params.method == IcpMethod::PointToPlane && !target.has_normals() {
         return Err(RegistrationError::InvalidParameter("point-to-plane ICP needs one normal per target point".into()));
     }

@@ -14,8 +14,8 @@
 //! choice of 4.685 σ is Tukey's: 95 % efficiency on Gaussian residuals.
 //!
 //! The median comes from a histogram with logarithmic bins below the stage's distance, so a
-//! thread adds a residual with one `log2` and a few integer operations, and per-thread histograms
-//! merge by addition (the reduction stays parallel, as the normal equations' is).
+//! thread adds a residual with one `log2` and a few integer operations, and the histograms of the
+//! chunks an iteration is summed in merge by addition, as the normal equations do.
 
 /// Bins per octave of the histogram (a bin spans 2^(1/16) − 1 ≈ 4.4 % of its lower edge).
 const BINS_PER_OCTAVE: usize = 16;

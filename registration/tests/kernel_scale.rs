@@ -76,3 +76,13 @@ fn a_wall_only_the_source_holds_does_not_tilt_it() {
     // ... and the residual-scaled one does not (0.021°: 4 mm across the floor, the target's noise).
     assert!(adaptive < 0.05 && adaptive < fixed / 2.0, "adaptive kernel: {adaptive}° (distance-scaled: {fixed}°)");
 }
+
+#[test]
+fn a_kernel_of_no_sigmas_is_refused() {
+    let (source, target) = clouds();
+    for sigmas in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let settings = Settings { global: false, icp_kernel_scale: KernelScale::Adaptive { sigmas }, ..Settings::default().with_voxel(VoxelSize::Fixed(1.0)) };
+        let r = align(&source, &target, &settings, &mut |_, _| {});
+        assert!(matches!(r, Err(sitetwin_registration::RegistrationError::InvalidParameter(_))), "sigmas {sigmas}: {:?}", r.map(|r| r.convergence));
+    }
+}
