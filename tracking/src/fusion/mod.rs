@@ -78,12 +78,25 @@ pub struct FusionConfig {
     pub staleness_cost: f64,
     /// Cost weight of the appearance's cosine distance. Default 10.
     pub appearance_weight: f64,
+    /// Cost weight of `ln det S − ln det R`, how much an object's own uncertainty spreads the
+    /// observation's (`S` = the object's predicted position covariance + the observation's `R`).
+    /// At 1 the cost is the pair's negative log-likelihood `d² + ln det S` up to a constant per
+    /// observation, so an object unseen for a frame period, whose prediction has spread, does not
+    /// win an observation only because its wide covariance shrinks `d²`. Default 0;
+    /// [`FusionConfig::for_frame_period`] makes it 1 below [`LOW_FRAME_RATE`] (WILDTRACK at 2 Hz: IDF1 0.896 →
+    /// 0.923, switches 113 → 74; with 20 % of boxes dropped and 5 px jitter, seeds 1–3, MOTA
+    /// 0.85–0.87 → 0.89–0.90). At 10 fps it cost the synthetic site's seed 3 four switches (mean
+    /// ATE 0.173 → 0.210 m), so video rates keep the plain Mahalanobis cost.
+    pub uncertainty_cost: f64,
     /// Observations before an object is confirmed (shown). Default 3.
     pub confirm_hits: u32,
     /// A tentative object not updated for this long is dropped, s. Default 1.0.
     pub tentative_timeout: f64,
     /// A confirmed object not updated for this long is still reported (as predicted), s. Default 0.4:
-    /// longer coasting drifts past the 1 m a user would still call the same place.
+    /// longer coasting drifts past the 1 m a user would still call the same place. Not raised to the
+    /// frame period at low rates: when every camera's frame of the next instant missed an object, it
+    /// most likely left (WILDTRACK at 2 Hz, one period of coasting: 391 false positives against 150,
+    /// MOTA 0.90 against 0.94).
     pub report_coast: f64,
     /// An object not updated for this long is reported as `predicted`, s. Default 0.25.
     pub predicted_after: f64,
@@ -128,6 +141,7 @@ impl Default for FusionConfig {
             binding_weight: 8.0,
             staleness_cost: 1.0,
             appearance_weight: 10.0,
+            uncertainty_cost: 0.0,
             confirm_hits: 3,
             tentative_timeout: 1.0,
             report_coast: 0.4,
@@ -144,6 +158,11 @@ impl Default for FusionConfig {
     }
 }
 
+/// Frames per second below which cameras count as low-rate: people move about a box width between
+/// frames, so the per-camera trackers link few boxes and fusion works from 3D evidence alone (see
+/// [`FusionConfig::for_frame_period`] and `PipelineConfig::fuse_unconfirmed`).
+pub const LOW_FRAME_RATE: f64 = 5.0;
+
 impl FusionConfig {
     /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
     /// annotations need longer windows than 10 fps video), and the trust in camera-track bindings.
@@ -152,12 +171,14 @@ impl FusionConfig {
             self.predicted_after = self.predicted_after.max(1.5 * period);
             self.coast_after = self.coast_after.max(2.5 * period);
             self.tentative_timeout = self.tentative_timeout.max(3.0 * period);
-            self.report_coast = self.report_coast.max(period);
             self.sync_window = 0.6 * period;
             // Below ~10 fps people move a box width between frames and the per-camera tracker's
             // identities become guesses: let 3D evidence decide (WILDTRACK at 2 Hz: IDF1 0.73 with
             // the full binding weight, 0.82 without; the synthetic site at 10 fps wants it).
             self.binding_weight *= (0.1 / period).powi(2).min(1.0);
+            if period * LOW_FRAME_RATE > 1.0 {
+                self.uncertainty_cost = 1.0;
+            }
         }
         self
     }
@@ -195,7 +216,7 @@ impl FusionConfig {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and > 0")));
             }
         }
-        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
+        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("uncertainty_cost", self.uncertainty_cost), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and ≥ 0")));
             }

@@ -18,7 +18,7 @@ use crate::camera::Camera;
 use crate::detection::Detection;
 use crate::error::{Result, TrackingError};
 use crate::fusion::sync::ReorderBuffer;
-use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation};
+use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation, LOW_FRAME_RATE};
 use crate::gmc::Affine2;
 use crate::homography::GroundHomography;
 use crate::surface::SurfaceMap;
@@ -148,6 +148,7 @@ pub struct SitePipeline {
     fusion: Fusion,
     buffer: ReorderBuffer<CameraFrame>,
     in_order_cameras: bool,
+    fuse_unconfirmed: bool,
     cadence: Cadence,
     pending_t: Option<f64>,
     next_tick: Option<i64>,
@@ -185,6 +186,15 @@ pub struct PipelineConfig {
     /// frames after it too ([`smoothing`]). `None` (the default, and what a live site needs): each
     /// step as soon as it is complete, from the frames up to it.
     pub smoothing_lag: Option<f64>,
+    /// Also fuse the boxes of camera tracks the tracker has not confirmed yet (a track's first box,
+    /// and every box of a track it could not link to the next frame). Default in
+    /// [`PipelineConfig::new`]: on below [`LOW_FRAME_RATE`] fps. There people move about a box width
+    /// between frames, the tracker links few boxes and its confirmation throws away the rest
+    /// (WILDTRACK at 2 Hz: 22 % of the boxes never reached fusion, which missed or lost people for
+    /// it), while fusion's own confirmation (`confirm_hits` sightings, usually from several
+    /// cameras at once) still keeps a lone false box from becoming an object. At video rates the
+    /// tracker's confirmation is worth keeping: it is what filters one-frame false detections.
+    pub fuse_unconfirmed: bool,
 }
 
 impl PipelineConfig {
@@ -200,6 +210,7 @@ impl PipelineConfig {
             in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
             smoothing_lag: None,
+            fuse_unconfirmed: fps < LOW_FRAME_RATE,
         }
     }
 }
@@ -258,6 +269,7 @@ impl SitePipeline {
             fusion,
             buffer: ReorderBuffer::new(config.latency),
             in_order_cameras: config.in_order_cameras,
+            fuse_unconfirmed: config.fuse_unconfirmed,
             cadence: config.cadence,
             pending_t: None,
             next_tick: None,
@@ -493,7 +505,11 @@ impl SitePipeline {
         stage.tracker.update(&frame.detections, frame.motion.as_ref())?;
         let now = stage.tracker.frame();
         let mut out = Vec::new();
-        for track in stage.tracker.confirmed().filter(|k| k.last_frame() == now) {
+        let fuse_unconfirmed = self.fuse_unconfirmed;
+        let updated = stage.tracker.tracks().filter(|k| {
+            k.last_frame() == now && (k.state() == Lifecycle::Confirmed || (fuse_unconfirmed && k.state() == Lifecycle::Tentative))
+        });
+        for track in updated {
             let class = track.class().unwrap_or("person");
             // This frame's own foot measurement, not the tracker's pixel-smoothed foot: the 3D
             // filter smooths with metric motion and real time steps, and smoothing twice lags
@@ -520,5 +536,41 @@ impl SitePipeline {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Distortion, Extrinsics, Intrinsics};
+    use crate::detection::BBox;
+    use nalgebra::Point3;
+
+    /// One camera 20 m south of the origin, 8 m up, over a flat 60 m map; after an empty first frame
+    /// (a track born in the first frame is confirmed at once), a box that jumps 1.5 box widths every
+    /// frame and never comes back, so the camera's tracker can link none of them.
+    fn observations_of_unlinkable_boxes(fps: f64) -> (bool, u64) {
+        let intrinsics = Intrinsics { fx: 500.0, fy: 500.0, cx: 319.5, cy: 179.5, distortion: Distortion::default() };
+        let extrinsics = Extrinsics::look_at(&Point3::new(0.0, -20.0, 8.0), &Point3::new(0.0, 0.0, 0.0)).unwrap();
+        let setup = CameraSetup { name: "a".into(), camera: Camera::new(640, 360, intrinsics, extrinsics).unwrap(), homography: None, tracker: None };
+        let points: Vec<Point3<f64>> = (-60..=60).flat_map(|i| (-60..=60).map(move |j| Point3::new(i as f64 * 0.5, j as f64 * 0.5, 0.0))).collect();
+        let map = Arc::new(SurfaceMap::build(&points, Default::default()).unwrap());
+        let config = PipelineConfig::new(Method::Raymarch, fps);
+        let fuse_unconfirmed = config.fuse_unconfirmed;
+        let mut pipeline = SitePipeline::new(vec![setup], Some(map), config).unwrap();
+        for k in 0..=10u64 {
+            let mut det = Detection::new(BBox::from_tlwh(-20.0 + 60.0 * k as f64, 120.0, 40.0, 60.0), 1.0);
+            det.class = Some("person".into());
+            let detections = if k == 0 { Vec::new() } else { vec![det] };
+            pipeline.push(CameraFrame { camera: 0, frame: k, t: k as f64 / fps, detections, motion: None }).unwrap();
+        }
+        pipeline.finish().unwrap();
+        (fuse_unconfirmed, pipeline.stats().observations)
+    }
+
+    #[test]
+    fn below_the_low_frame_rate_every_box_reaches_fusion() {
+        assert_eq!(observations_of_unlinkable_boxes(2.0), (true, 10), "at 2 fps each box is fused though no track was confirmed");
+        assert_eq!(observations_of_unlinkable_boxes(10.0), (false, 0), "at 10 fps the tracker's confirmation filters lone boxes");
     }
 }
