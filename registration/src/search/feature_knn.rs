@@ -19,10 +19,18 @@
 //! merging tiles in index order keeps the same. Every a·b is the same 33-term FMA chain in either
 //! direction and |a|² + |b|² commutes, so a row's distance to a column and the column's to the row
 //! are the same float.
+//!
+//! Large sets (a TLS station at a fine voxel: 75 k × 290 k descriptors) go to
+//! [`super::feature_prune`] instead, which computes the same distances only where a lower bound in
+//! a principal-component frame cannot rule them out, and returns the same lists. The rule is by
+//! the number of pairs, [`PRUNE_MIN_PAIRS`]: below it the brute force's few large GEMMs beat the
+//! pruned search's many small ones plus its frame and partitions (3DMatch, 3.8 k × 4.9 k: 0.088 s
+//! brute force, 0.114 s pruned).
 
 use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
 
+use super::feature_prune::{feature_knn_pruned, feature_knn_pruned_both};
 use crate::features::{Fpfh, FPFH_BINS};
 
 /// Queries per matrix product.
@@ -38,16 +46,31 @@ const MIN_TILE: usize = 256;
 /// Nearest neighbours with their squared distances, nearest first.
 pub type Nearest = Vec<(usize, f32)>;
 
+/// Fewest query × reference pairs for which [`super::feature_prune`]'s pruned search replaces the
+/// brute force (both are exact and give the same lists).
+const PRUNE_MIN_PAIRS: usize = 1 << 31;
+
+/// Whether the pruned search is used for `n` queries and `m` references.
+fn pruned(n: usize, m: usize) -> bool {
+    n.saturating_mul(m) >= PRUNE_MIN_PAIRS
+}
+
 /// For each descriptor in `queries`, the indices and squared distances of its `k` nearest in
 /// `refs`, nearest first (fewer when `refs` has fewer than `k`).
 pub fn feature_knn(queries: &[Fpfh], refs: &[Fpfh], k: usize) -> Vec<Nearest> {
-    scan(queries, refs, k, false).0
+    if pruned(queries.len(), refs.len()) {
+        return feature_knn_pruned(queries, refs, k);
+    }
+    brute_force_knn(queries, refs, k)
 }
 
 /// [`feature_knn`] in both directions from one pass: each query's `k` nearest references and each
 /// reference's `k` nearest queries, as `feature_knn(queries, refs, k)` and
 /// `feature_knn(refs, queries, k)` give them.
 pub fn feature_knn_both(queries: &[Fpfh], refs: &[Fpfh], k: usize) -> (Vec<Nearest>, Vec<Nearest>) {
+    if pruned(queries.len(), refs.len()) {
+        return feature_knn_pruned_both(queries, refs, k);
+    }
     scan(queries, refs, k, true)
 }
 
@@ -55,21 +78,26 @@ pub fn feature_knn_both(queries: &[Fpfh], refs: &[Fpfh], k: usize) -> (Vec<Neare
 /// reference its nearest query (what the ungated mutual filter needs).
 pub fn feature_nn_both(queries: &[Fpfh], refs: &[Fpfh]) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
     let first = |lists: Vec<Nearest>| lists.into_iter().map(|l| l.first().map(|n| n.0)).collect();
-    let (fwd, bwd) = scan(queries, refs, 1, true);
+    let (fwd, bwd) = feature_knn_both(queries, refs, 1);
     (first(fwd), first(bwd))
+}
+
+/// [`feature_knn`] by the brute force, whatever the sizes.
+pub(super) fn brute_force_knn(queries: &[Fpfh], refs: &[Fpfh], k: usize) -> Vec<Nearest> {
+    scan(queries, refs, k, false).0
 }
 
 /// Top-k lists of many items in flat arrays: per item its length, its entries (distance, index)
 /// nearest first, and the distance a newcomer must beat (infinite until the list is full).
-struct Lists {
+pub(super) struct Lists {
     k: usize,
     len: Vec<u32>,
     entries: Vec<(f32, u32)>,
-    bar: Vec<f32>,
+    pub(super) bar: Vec<f32>,
 }
 
 impl Lists {
-    fn new(items: usize, k: usize) -> Self {
+    pub(super) fn new(items: usize, k: usize) -> Self {
         Lists { k, len: vec![0; items], entries: vec![(f32::INFINITY, 0); items * k], bar: vec![f32::INFINITY; items] }
     }
 
@@ -82,16 +110,28 @@ impl Lists {
         }
     }
 
+    /// Offers `index` at distance `d` to item `at`'s list in any index order: kept when (d, index)
+    /// comes before the list's last entry, ties to the lower index, so that offers in any order
+    /// leave the list an index-order scan would.
+    #[inline]
+    pub(super) fn offer_any_order(&mut self, at: usize, index: u32, d: f32) {
+        let bar = self.bar[at];
+        if d < bar || (d == bar && index < self.entries[at * self.k + self.k - 1].1) {
+            self.insert(at, index, d);
+        }
+    }
+
     /// Inserts unconditionally (the caller tested the bar); returns the new bar.
     #[inline(never)]
     fn insert(&mut self, at: usize, index: u32, d: f32) -> f32 {
         let k = self.k;
         let n = self.len[at] as usize;
         let list = &mut self.entries[at * k..(at + 1) * k];
-        // Entries farther than `d` move up one (a full list drops its last); a short list's
-        // insertion sort beats a binary search and a memmove call.
+        // Entries after (d, index) move up one (a full list drops its last); a short list's
+        // insertion sort beats a binary search and a memmove call. In index order the tie test
+        // never fires (every earlier entry has a lower index).
         let mut pos = n.min(k - 1);
-        while pos > 0 && list[pos - 1].0 > d {
+        while pos > 0 && (list[pos - 1].0 > d || (list[pos - 1].0 == d && list[pos - 1].1 > index)) {
             list[pos] = list[pos - 1];
             pos -= 1;
         }
@@ -108,12 +148,12 @@ impl Lists {
         &self.entries[at * self.k..at * self.k + self.len[at] as usize]
     }
 
-    fn into_nearest(self) -> impl Iterator<Item = Nearest> {
+    pub(super) fn into_nearest(self) -> impl Iterator<Item = Nearest> {
         (0..self.len.len()).map(move |i| self.list(i).iter().map(|&(d, j)| (j as usize, d)).collect())
     }
 }
 
-fn squared_norms(f: &[Fpfh]) -> Vec<f32> {
+pub(super) fn squared_norms(f: &[Fpfh]) -> Vec<f32> {
     f.iter().map(|f| f.iter().map(|v| v * v).sum()).collect()
 }
 

@@ -16,10 +16,13 @@
 //!   points within a radius of every point of a cloud, searched once for both normals and FPFH.
 //! - [`feature_knn`]: exact k-nearest FPFH descriptors by tiled brute force (a GEMM), which
 //!   beats a k-d tree in 33 dimensions; [`feature_knn_both`] gives both directions from one pass.
+//!   Large sets use the same GEMM only on the blocks a principal-component lower bound cannot rule
+//!   out (`feature_prune`), with the same results.
 
 pub mod cell_hash;
 mod column_grid;
 mod feature_knn;
+mod feature_prune;
 mod kdtree;
 mod near_grid;
 mod neighbourhoods;
