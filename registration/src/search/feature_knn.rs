@@ -47,7 +47,10 @@ const MIN_TILE: usize = 256;
 pub type Nearest = Vec<(usize, f32)>;
 
 /// Fewest query × reference pairs for which [`super::feature_prune`]'s pruned search replaces the
-/// brute force (both are exact and give the same lists).
+/// brute force (both are exact and give the same lists). Measured on a loaded two-core machine:
+/// 3DMatch at 5 cm (1.9·10⁷ pairs) 0.088 s brute force, 0.114 s pruned; the synthetic TLS station
+/// at 0.1 m (2.2·10¹⁰ pairs) 150 CPU s brute force, 56 pruned. In between it is untested: 2³¹
+/// keeps SERC at 0.1 m (1.8·10⁹ pairs) on the brute force it was tuned with.
 const PRUNE_MIN_PAIRS: usize = 1 << 31;
 
 /// Whether the pruned search is used for `n` queries and `m` references.
