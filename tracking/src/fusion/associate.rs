@@ -14,6 +14,7 @@
 use std::collections::HashMap;
 
 use super::binding::Binding;
+use super::filter;
 use super::object::{Family, Object};
 use super::{FusionConfig, Observation};
 use crate::assignment::{solve, CostMatrix};
@@ -32,7 +33,7 @@ pub fn associate(cfg: &FusionConfig, objects: &[Object], bindings: &HashMap<(usi
     for (i, obs) in observations.iter().enumerate() {
         let family = Family::of(&obs.class);
         let bound = bindings.get(&(camera, obs.track)).and_then(|b| b.object);
-        let ln_det_r = if cfg.uncertainty_cost > 0.0 { obs.point.covariance.cholesky().map(|c| 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>()) } else { None };
+        let ln_det_r = if cfg.uncertainty_cost > 0.0 { obs.point.covariance.cholesky().map(|c| filter::ln_det(&c)) } else { None };
         for (j, o) in objects.iter().enumerate() {
             if o.family != family {
                 continue;

@@ -8,7 +8,7 @@
 //! Rauch–Tung–Striebel backward step over the same model, for offline runs that may use later
 //! measurements too ([`super::smoother`]).
 
-use nalgebra::{Matrix3, Matrix6, Matrix3x6, Point3, Vector3, Vector6};
+use nalgebra::{Cholesky, Matrix3, Matrix6, Matrix3x6, Point3, U3, Vector3, Vector6};
 
 /// Filter state and covariance at time `t`.
 #[derive(Debug, Clone, PartialEq)]
@@ -132,8 +132,7 @@ impl CvFilter {
         let chol = s.cholesky()?;
         let v = z - self.position();
         let d2 = v.dot(&chol.solve(&v));
-        let ln_det = 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
-        Some((d2, ln_det))
+        Some((d2, ln_det(&chol)))
     }
 
     /// Kalman update with a position measurement (Joseph form, so `P` stays symmetric positive).
@@ -147,6 +146,11 @@ impl CvFilter {
         let ikh = Matrix6::identity() - k * h;
         self.p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
     }
+}
+
+/// `ln det` of a covariance from its Cholesky factor (twice the log of the factor's diagonal).
+pub fn ln_det(chol: &Cholesky<f64, U3>) -> f64 {
+    2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>()
 }
 
 #[cfg(test)]

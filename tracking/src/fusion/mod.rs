@@ -165,7 +165,8 @@ pub const LOW_FRAME_RATE: f64 = 5.0;
 
 impl FusionConfig {
     /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
-    /// annotations need longer windows than 10 fps video), and the trust in camera-track bindings.
+    /// annotations need longer windows than 10 fps video) and the trust in camera-track bindings;
+    /// below [`LOW_FRAME_RATE`] it also turns on the likelihood cost ([`FusionConfig::uncertainty_cost`]).
     pub fn for_frame_period(mut self, period: f64) -> Self {
         if period.is_finite() && period > 0.0 {
             self.predicted_after = self.predicted_after.max(1.5 * period);
