@@ -1,8 +1,10 @@
 //! The fusion stage alone: camera-track updates per second.
 //!
-//! `cargo run --release -p sitetwin-tracking --example bench_fusion -- [--objects N] [--cameras K] [--seconds S]`
+//! `cargo run --release -p sitetwin-tracking --example bench_fusion -- [--objects N] [--cameras K] [--seconds S] [--synchronised]`
 //!
-//! N walkers on straight paths, K cameras at 10 fps with staggered phases, each seeing every walker
+//! N walkers on straight paths, K cameras at 10 fps with staggered phases (with `--synchronised`:
+//! every camera's frame at the same instant, fused together as [`Fusion::update_instant`] does for
+//! synchronised cameras), each seeing every walker
 //! as its own track with 10 cm noise (a fixed-seed generator): the load of a busy site. Prints
 //! updates/s (the median of 5 runs) and how many objects fusion kept, as a sanity check that the
 //! work was real.
@@ -21,6 +23,7 @@ fn arg(name: &str, default: usize) -> usize {
 
 fn main() {
     let (n, k, secs) = (arg("--objects", 40), arg("--cameras", 8), arg("--seconds", 60));
+    let synchronised = std::env::args().any(|a| a == "--synchronised");
     let mut state = 0x9e3779b97f4a7c15u64;
     let mut noise = move || {
         state ^= state << 13;
@@ -32,7 +35,7 @@ fn main() {
     let mut frames = Vec::new();
     for f in 0..secs * 10 {
         for c in 0..k {
-            let t = f as f64 / 10.0 + c as f64 * 0.1 / k as f64;
+            let t = f as f64 / 10.0 + if synchronised { 0.0 } else { c as f64 * 0.1 / k as f64 };
             let obs: Vec<Observation> = (0..n)
                 .map(|i| {
                     let start = Point3::new((i % 8) as f64 * 3.0, (i / 8) as f64 * 3.0, 0.0);
@@ -51,12 +54,20 @@ fn main() {
     for _ in 0..5 {
         let mut fusion = Fusion::new(FusionConfig::default()).expect("default config");
         let start = Instant::now();
-        for (c, t, obs) in &frames {
-            fusion.update(*c, *t, obs);
+        if synchronised {
+            for instant in frames.chunks(k) {
+                let views: Vec<(usize, &[Observation])> = instant.iter().map(|(c, _, obs)| (*c, obs.as_slice())).collect();
+                fusion.update_instant(instant[0].1, &views);
+            }
+        } else {
+            for (c, t, obs) in &frames {
+                fusion.update(*c, *t, obs);
+            }
         }
         rates.push(updates as f64 / start.elapsed().as_secs_f64());
         kept = fusion.present(frames.last().map_or(0.0, |f| f.1)).len();
     }
     rates.sort_by(f64::total_cmp);
-    println!("fusion: {n} walkers × {k} cameras × {secs} s at 10 fps = {updates} camera-track updates; median {:.0} updates/s (min {:.0}, max {:.0}); {kept} objects present at the end", rates[2], rates[0], rates[4]);
+    let phases = if synchronised { "synchronised" } else { "staggered" };
+    println!("fusion: {n} walkers × {k} {phases} cameras × {secs} s at 10 fps = {updates} camera-track updates; median {:.0} updates/s (min {:.0}, max {:.0}); {kept} objects present at the end", rates[2], rates[0], rates[4]);
 }

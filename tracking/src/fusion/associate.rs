@@ -25,6 +25,19 @@ const MAX_SPREAD: f64 = 30.0;
 
 /// Pairs `(observation, object)` indices.
 pub fn associate(cfg: &FusionConfig, objects: &[Object], bindings: &HashMap<(usize, u64), Binding>, camera: usize, t: f64, observations: &[&Observation]) -> Vec<(usize, usize)> {
+    associate_among(cfg, objects, bindings, camera, t, observations, |_| true)
+}
+
+/// [`associate`] with only the objects `eligible` says yes to (by index) as candidates.
+pub fn associate_among(
+    cfg: &FusionConfig,
+    objects: &[Object],
+    bindings: &HashMap<(usize, u64), Binding>,
+    camera: usize,
+    t: f64,
+    observations: &[&Observation],
+    eligible: impl Fn(usize) -> bool,
+) -> Vec<(usize, usize)> {
     if observations.is_empty() || objects.is_empty() {
         return Vec::new();
     }
@@ -35,7 +48,7 @@ pub fn associate(cfg: &FusionConfig, objects: &[Object], bindings: &HashMap<(usi
         let bound = bindings.get(&(camera, obs.track)).and_then(|b| b.object);
         let ln_det_r = if cfg.uncertainty_cost > 0.0 { obs.point.covariance.cholesky().map(|c| filter::ln_det(&c)) } else { None };
         for (j, o) in objects.iter().enumerate() {
-            if o.family != family {
+            if o.family != family || !eligible(j) {
                 continue;
             }
             // The Euclidean gate first: it is a subtraction where the χ² gate is a Cholesky

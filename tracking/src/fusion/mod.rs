@@ -7,7 +7,9 @@
 //! - each object has a 3D constant-velocity filter ([`filter`]) updated with every camera's
 //!   back-projected position and *its* covariance, so a grazing or degraded view counts for little;
 //! - each camera frame is one association step ([`associate`]): its observations against all objects
-//!   by Mahalanobis distance, one-to-one within the camera, solved globally;
+//!   by Mahalanobis distance, one-to-one within the camera, solved globally; the frames synchronised
+//!   cameras took at one instant are associated together, each camera against the objects as the
+//!   others place them ([`instant`]);
 //! - a camera track is bound to an object by evidence over several frames ([`binding`]), and the
 //!   binding makes that pairing cheaper next time: identities hold when people meet and part;
 //! - when other cameras saw the object within the synchronisation window, the rays are intersected
@@ -27,6 +29,7 @@
 pub mod associate;
 pub mod binding;
 pub mod filter;
+pub mod instant;
 pub mod merge;
 pub mod object;
 pub mod smoother;
@@ -341,6 +344,13 @@ impl Fusion {
 
     /// Fuses the observations of one camera frame taken at `t`.
     pub fn update(&mut self, camera: usize, t: f64, observations: &[Observation]) {
+        self.update_instant(t, &[(camera, observations)]);
+    }
+
+    /// Fuses the frames several cameras took at the same instant `t` (synchronised cameras), each
+    /// camera's assignment decided with the others' evidence of the instant ([`instant`]). One
+    /// frame is the same as [`Fusion::update`].
+    pub fn update_instant(&mut self, t: f64, frames: &[(usize, &[Observation])]) {
         if !t.is_finite() {
             return;
         }
@@ -349,16 +359,56 @@ impl Fusion {
         for (o, (_, process)) in self.objects.iter_mut().zip(&processes) {
             o.filter = o.filter.predicted_by(t, process);
         }
-        let valid: Vec<&Observation> = observations.iter().filter(|o| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite())).collect();
-        let matches = associate::associate(&cfg, &self.objects, &self.bindings, camera, t, &valid);
-        let mut used = vec![false; valid.len()];
+        let valid: Vec<instant::CameraObservations> = frames
+            .iter()
+            .map(|(camera, observations)| {
+                let finite = |o: &&Observation| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite());
+                (*camera, observations.iter().filter(finite).collect())
+            })
+            .collect();
+        let plans = instant::joint_matches(&cfg, &self.objects, &self.bindings, t, &valid);
+        let joint = valid.len() > 1;
+        for ((camera, observations), matches) in valid.iter().zip(plans) {
+            self.fuse_frame(*camera, t, observations, matches, joint);
+        }
+        self.expire(t);
+        merge::merge_duplicates(self, t);
+        if let Some(records) = &mut self.records {
+            let process_of: HashMap<u64, Process> = processes.into_iter().collect();
+            for o in self.objects.iter().filter(|o| o.confirmed) {
+                // An object born in this frame has no earlier state: its model is never used.
+                let process = process_of.get(&o.id).copied().unwrap_or(Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY });
+                records.push(FilterRecord { id: o.id, filter: o.filter.clone(), process });
+            }
+        }
+    }
+
+    /// Fuses one camera's observations into the objects `matches` pairs them with; the rest, when
+    /// the frame is one of an instant's several (`joint`), may still join an object this camera has
+    /// not matched (other cameras of the instant have moved it, or started it), and otherwise start
+    /// objects.
+    fn fuse_frame(&mut self, camera: usize, t: f64, observations: &[&Observation], matches: Vec<(usize, usize)>, joint: bool) {
+        let cfg = self.config;
+        let mut used = vec![false; observations.len()];
         let mut matched_objects = Vec::new();
         for (i, j) in matches {
             used[i] = true;
             matched_objects.push(self.objects[j].id);
-            self.fuse_into(j, camera, t, valid[i]);
+            self.fuse_into(j, camera, t, observations[i]);
         }
-        for (i, obs) in valid.iter().enumerate() {
+        if joint && used.iter().any(|u| !u) {
+            let left: Vec<usize> = (0..observations.len()).filter(|&i| !used[i]).collect();
+            let left_obs: Vec<&Observation> = left.iter().map(|&i| observations[i]).collect();
+            let taken = matched_objects.clone();
+            let objects = &self.objects;
+            let late = associate::associate_among(&cfg, objects, &self.bindings, camera, t, &left_obs, |j| !taken.contains(&objects[j].id));
+            for (l, j) in late {
+                used[left[l]] = true;
+                matched_objects.push(self.objects[j].id);
+                self.fuse_into(j, camera, t, left_obs[l]);
+            }
+        }
+        for (i, obs) in observations.iter().enumerate() {
             // A degraded position (feet hidden, placed by the upper body) may refine an object but
             // not start one: alone it is too often a few metres off, and a wrong birth costs an
             // identity later.
@@ -367,9 +417,7 @@ impl Fusion {
                 self.next_id += 1;
                 let mut o = Object::new(id, &obs.class, t, &obs.point.position, &obs.point.covariance, cfg.speed_std);
                 o.last_method = obs.point.method;
-                if obs.point.degraded.is_none() {
-                    o.last_good = t;
-                }
+                o.last_good = t;
                 o.recent.push((camera, obs.track, t));
                 if let Some(e) = &obs.embedding {
                     o.saw_appearance(e, 0.9);
@@ -380,20 +428,10 @@ impl Fusion {
                 self.bind(camera, obs.track, id);
             }
         }
-        self.stats.observations += valid.len() as u64;
+        self.stats.observations += observations.len() as u64;
         for (a, &ida) in matched_objects.iter().enumerate() {
             for &idb in &matched_objects[a + 1..] {
                 self.distinct.insert((ida.min(idb), ida.max(idb)));
-            }
-        }
-        self.expire(t);
-        merge::merge_duplicates(self, t);
-        if let Some(records) = &mut self.records {
-            let process_of: HashMap<u64, Process> = processes.into_iter().collect();
-            for o in self.objects.iter().filter(|o| o.confirmed) {
-                // An object born in this frame has no earlier state: its model is never used.
-                let process = process_of.get(&o.id).copied().unwrap_or(Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY });
-                records.push(FilterRecord { id: o.id, filter: o.filter.clone(), process });
             }
         }
     }

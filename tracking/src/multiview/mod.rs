@@ -158,6 +158,9 @@ pub struct SitePipeline {
     fps: f64,
     feet: Option<Vec<FootRecord>>,
     smoother: Option<smoothing::StepSmoother>,
+    /// The observations of the frames stamped with one instant, not fused yet: synchronised
+    /// cameras' frames are fused together ([`Fusion::update_instant`]).
+    instant: Option<(f64, Vec<(usize, Vec<Observation>)>)>,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -279,6 +282,7 @@ impl SitePipeline {
             fps: config.fps,
             feet: None,
             smoother: config.smoothing_lag.map(smoothing::StepSmoother::new),
+            instant: None,
         })
     }
 
@@ -303,6 +307,8 @@ impl SitePipeline {
         }
         self.check_ground(&setup)?;
         let tracker = self.tracker_for(&setup)?;
+        // The held instant's observations were made under the old camera: fused as it was.
+        self.fuse_instant();
         let old = std::mem::replace(&mut self.cameras[index], CameraStage { setup, tracker, last_frame: None, last_t: f64::NEG_INFINITY, pushed: None });
         let ended: Vec<u64> = old.tracker.tracks().map(|k| k.id()).collect();
         self.fusion.tracks_ended(index, &ended);
@@ -389,6 +395,7 @@ impl SitePipeline {
             }
             self.process(r.item, r.late, &mut steps)?;
         }
+        self.fuse_instant();
         if let (true, Cadence::Fixed(s)) = (self.in_order_cameras, self.cadence) {
             // Every camera has passed the watermark (or will next deliver after it): the ticks
             // before it are final now, without waiting for a frame after them.
@@ -408,6 +415,7 @@ impl SitePipeline {
         for r in self.buffer.flush() {
             self.process(r.item, false, &mut steps)?;
         }
+        self.fuse_instant();
         if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
             steps.push(self.step(t));
         }
@@ -433,6 +441,9 @@ impl SitePipeline {
 
     fn process(&mut self, frame: CameraFrame, late: bool, steps: &mut Vec<Step>) -> Result<()> {
         let t = frame.t;
+        if late || self.instant.as_ref().is_some_and(|(held, _)| *held != t) {
+            self.fuse_instant();
+        }
         if !late {
             match self.cadence {
                 Cadence::PerTimestamp => {
@@ -458,10 +469,24 @@ impl SitePipeline {
         self.stats.frames += 1;
         self.stats.observations += observations.len() as u64;
         self.stats.degraded += observations.iter().filter(|o| o.point.degraded.is_some()).count() as u64;
-        self.fusion.update(frame.camera, t, &observations);
+        match &mut self.instant {
+            Some((_, frames)) => frames.push((frame.camera, observations)),
+            None => self.instant = Some((t, vec![(frame.camera, observations)])),
+        }
+        if late {
+            self.fuse_instant();
+        }
         let ended: Vec<u64> = self.cameras[frame.camera].tracker.tracks().filter(|k| k.state() == Lifecycle::Removed).map(|k| k.id()).collect();
         self.fusion.tracks_ended(frame.camera, &ended);
         Ok(())
+    }
+
+    /// Fuses the held frames of one instant.
+    fn fuse_instant(&mut self) {
+        if let Some((t, frames)) = self.instant.take() {
+            let frames: Vec<(usize, &[Observation])> = frames.iter().map(|(camera, observations)| (*camera, observations.as_slice())).collect();
+            self.fusion.update_instant(t, &frames);
+        }
     }
 
     /// Emits the fixed ticks before `t` not emitted yet. Ticks are k·s for integer k, not a running
