@@ -4,10 +4,11 @@
 //! `../shared/data/wildtrack` is absent.
 //!
 //! The bounds are the targets where they are met: median ≤ 0.15 m everywhere, MOTA ≥ 0.85
-//! clean and perturbed, IDF1 ≥ 0.90 clean (measured when this was written: 0.055 m, MOTA 0.961,
-//! IDF1 0.923 clean; 0.073 m, MOTA 0.897, IDF1 0.852 perturbed). The perturbed IDF1 bound is a
-//! regression floor below the measured figure: the 0.90 is not met there yet, nor are its
-//! single-digit ID switches (74 clean, 139 perturbed).
+//! clean and perturbed, IDF1 ≥ 0.90 clean (measured when this was written: 0.053 m, MOTA 0.976,
+//! IDF1 0.949 clean; 0.074 m, MOTA 0.915, IDF1 0.896 perturbed with seed 1, 0.899 and 0.911 with
+//! seeds 2 and 3). The perturbed IDF1 bound is a regression floor below the measured figure: seed 1
+//! is just under the 0.90, and its single-digit ID switches are not met (58 clean, 128
+//! perturbed).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -56,7 +57,7 @@ fn pipeline(data: &std::path::Path, tag: &str, extra: &[&str]) -> Value {
 #[test]
 fn people_are_placed_within_15_cm_and_keep_most_identities() {
     let Some(data) = dataset() else { return };
-    for (tag, extra, mota_floor, idf1_floor) in [("clean", &[][..], 0.85, 0.90), ("perturbed", &["--drop", "0.2", "--jitter", "5", "--seed", "1"][..], 0.85, 0.80)] {
+    for (tag, extra, mota_floor, idf1_floor) in [("clean", &[][..], 0.85, 0.90), ("perturbed", &["--drop", "0.2", "--jitter", "5", "--seed", "1"][..], 0.85, 0.88)] {
         let r = pipeline(&data, tag, extra);
         let (median, mota, idf1) = (r["ate"]["median"].as_f64().unwrap(), r["identity"]["mota"].as_f64().unwrap(), r["identity"]["idf1"].as_f64().unwrap());
         eprintln!("{tag}: median {median:.3} m, MOTA {mota:.3}, IDF1 {idf1:.3}, IDSW {}", r["identity"]["num_switches"]);

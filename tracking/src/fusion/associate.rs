@@ -9,7 +9,8 @@
 //! be the best explanation; its gate stops widening after `gate_growth_time`, or every newcomer would
 //! inherit the id of someone who left long ago), tentativeness, and appearance when embeddings exist. Pairs outside the
 //! χ² gate or the Euclidean gate (which widens at `max_speed` while an object is unseen) are
-//! impossible. One camera cannot see one object twice in a frame, so the assignment is one-to-one.
+//! impossible, and a pairing dearer than [`FusionConfig::new_object_cost`] loses to starting a new
+//! object. One camera cannot see one object twice in a frame, so the assignment is one-to-one.
 
 use std::collections::HashMap;
 
@@ -42,6 +43,8 @@ pub fn associate_among(
         return Vec::new();
     }
     let limit = cfg.gate_chi2 + 2.0 * cfg.binding_weight + 10.0 * cfg.staleness_cost + 2.0 * cfg.appearance_weight + MAX_SPREAD * cfg.uncertainty_cost + 10.0;
+    // The assignment leaves an observation unpaired (a new object) rather than pay more than this.
+    let limit = if cfg.new_object_cost > 0.0 { limit.min(cfg.new_object_cost) } else { limit };
     let mut cost = CostMatrix::filled(observations.len(), objects.len(), f64::INFINITY);
     for (i, obs) in observations.iter().enumerate() {
         let family = Family::of(&obs.class);
@@ -113,9 +116,28 @@ mod tests {
     }
 
     #[test]
+    fn a_newcomer_near_where_someone_left_long_ago_starts_a_new_object_when_births_have_a_cost() {
+        // Someone left 1.6 m from here 4 s ago: their prediction has spread to ~1.2 m, so a newcomer
+        // is inside both gates (d² ≈ 1.8), but the pairing’s whole cost (likelihood spread ≈ 13.6, and
+        // 4 s of staleness) is above the χ² gate.
+        let mut gone = object(1, 1.6, 1.44);
+        gone.last_seen = -3.0;
+        let newcomer = obs(0, 9, 0.0, 0.0);
+        let cfg = FusionConfig { uncertainty_cost: 1.0, ..FusionConfig::default() };
+        assert_eq!(associate(&cfg, &[gone.clone()], &HashMap::new(), 0, 1.0, &[&newcomer]), vec![(0, 0)], "no cost of a birth: the old id is taken");
+        let priced = FusionConfig { new_object_cost: cfg.gate_chi2, ..cfg };
+        assert!(associate(&priced, &[gone], &HashMap::new(), 0, 1.0, &[&newcomer]).is_empty());
+        // Where the person was expected, the same object still takes them.
+        let mut near = object(1, 0.1, 0.02);
+        near.last_seen = 0.5;
+        assert_eq!(associate(&priced, &[near], &HashMap::new(), 0, 1.0, &[&newcomer]), vec![(0, 0)]);
+    }
+
+    #[test]
     fn low_frame_rates_get_the_likelihood_cost_and_no_longer_coasting() {
         let (video, low) = (FusionConfig::default().for_frame_period(0.1), FusionConfig::default().for_frame_period(0.5));
         assert_eq!((video.uncertainty_cost, low.uncertainty_cost), (0.0, 1.0));
+        assert_eq!((video.new_object_cost, low.new_object_cost), (0.0, low.gate_chi2));
         assert_eq!((video.report_coast, low.report_coast), (0.4, 0.4), "an object every camera missed at the next instant is not reported");
         assert!(FusionConfig::from_toml_over("uncertainty_cost = -1.0\n", &FusionConfig::default()).is_err());
     }

@@ -91,6 +91,16 @@ pub struct FusionConfig {
     /// 0.85–0.87 → 0.89–0.90). At 10 fps it cost the synthetic site's seed 3 four switches (mean
     /// ATE 0.173 → 0.210 m), so video rates keep the plain Mahalanobis cost.
     pub uncertainty_cost: f64,
+    /// An observation whose every pairing costs more than this starts a new object: the cost of a
+    /// birth, against which the whole pairing cost (distance, likelihood, staleness, binding and
+    /// appearance terms) competes. 0 turns it off: whatever passes the gates may pair, the default.
+    /// [`FusionConfig::for_frame_period`] makes it `gate_chi2` below [`LOW_FRAME_RATE`], where the
+    /// cost is a likelihood: there an object unseen for seconds, whose gate has grown, otherwise
+    /// takes the newcomer who walks in near where it left (WILDTRACK at 2 Hz, with the joint
+    /// association of [`instant`]: IDF1 0.925 → 0.949; with 20 % of boxes dropped and 5 px jitter,
+    /// seeds 1–3, 0.85–0.87 → 0.90–0.91). At 10 fps, where the binding and staleness terms dominate
+    /// the cost, the same value cost the synthetic site's seed 3 half its MOTA (0.84 → 0.49).
+    pub new_object_cost: f64,
     /// Observations before an object is confirmed (shown). Default 3.
     pub confirm_hits: u32,
     /// A tentative object not updated for this long is dropped, s. Default 1.0.
@@ -145,6 +155,7 @@ impl Default for FusionConfig {
             staleness_cost: 1.0,
             appearance_weight: 10.0,
             uncertainty_cost: 0.0,
+            new_object_cost: 0.0,
             confirm_hits: 3,
             tentative_timeout: 1.0,
             report_coast: 0.4,
@@ -169,7 +180,8 @@ pub const LOW_FRAME_RATE: f64 = 5.0;
 impl FusionConfig {
     /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
     /// annotations need longer windows than 10 fps video) and the trust in camera-track bindings;
-    /// below [`LOW_FRAME_RATE`] it also turns on the likelihood cost ([`FusionConfig::uncertainty_cost`]).
+    /// below [`LOW_FRAME_RATE`] it also turns on the likelihood cost ([`FusionConfig::uncertainty_cost`])
+    /// and the cost of a new object ([`FusionConfig::new_object_cost`]).
     pub fn for_frame_period(mut self, period: f64) -> Self {
         if period.is_finite() && period > 0.0 {
             self.predicted_after = self.predicted_after.max(1.5 * period);
@@ -182,6 +194,7 @@ impl FusionConfig {
             self.binding_weight *= (0.1 / period).powi(2).min(1.0);
             if period * LOW_FRAME_RATE > 1.0 {
                 self.uncertainty_cost = 1.0;
+                self.new_object_cost = self.gate_chi2;
             }
         }
         self
@@ -220,7 +233,7 @@ impl FusionConfig {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and > 0")));
             }
         }
-        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("uncertainty_cost", self.uncertainty_cost), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
+        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("uncertainty_cost", self.uncertainty_cost), ("new_object_cost", self.new_object_cost), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and ≥ 0")));
             }
