@@ -7,7 +7,9 @@
 //! - each object has a 3D constant-velocity filter ([`filter`]) updated with every camera's
 //!   back-projected position and *its* covariance, so a grazing or degraded view counts for little;
 //! - each camera frame is one association step ([`associate`]): its observations against all objects
-//!   by Mahalanobis distance, one-to-one within the camera, solved globally;
+//!   by Mahalanobis distance, one-to-one within the camera, solved globally; the frames synchronised
+//!   cameras took at one instant are associated together, each camera against the objects as the
+//!   others place them ([`instant`]);
 //! - a camera track is bound to an object by evidence over several frames ([`binding`]), and the
 //!   binding makes that pairing cheaper next time: identities hold when people meet and part;
 //! - when other cameras saw the object within the synchronisation window, the rays are intersected
@@ -27,6 +29,7 @@
 pub mod associate;
 pub mod binding;
 pub mod filter;
+pub mod instant;
 pub mod merge;
 pub mod object;
 pub mod smoother;
@@ -88,6 +91,16 @@ pub struct FusionConfig {
     /// 0.85–0.87 → 0.89–0.90). At 10 fps it cost the synthetic site's seed 3 four switches (mean
     /// ATE 0.173 → 0.210 m), so video rates keep the plain Mahalanobis cost.
     pub uncertainty_cost: f64,
+    /// An observation whose every pairing costs more than this starts a new object: the cost of a
+    /// birth, against which the whole pairing cost (distance, likelihood, staleness, binding and
+    /// appearance terms) competes. 0 turns it off: whatever passes the gates may pair, the default.
+    /// [`FusionConfig::for_frame_period`] makes it `gate_chi2` below [`LOW_FRAME_RATE`], where the
+    /// cost is a likelihood: there an object unseen for seconds, whose gate has grown, otherwise
+    /// takes the newcomer who walks in near where it left (WILDTRACK at 2 Hz, with the joint
+    /// association of [`instant`]: IDF1 0.925 → 0.949; with 20 % of boxes dropped and 5 px jitter,
+    /// seeds 1–3, 0.85–0.87 → 0.90–0.91). At 10 fps, where the binding and staleness terms dominate
+    /// the cost, the same value cost the synthetic site's seed 3 half its MOTA (0.84 → 0.49).
+    pub new_object_cost: f64,
     /// Observations before an object is confirmed (shown). Default 3.
     pub confirm_hits: u32,
     /// A tentative object not updated for this long is dropped, s. Default 1.0.
@@ -142,6 +155,7 @@ impl Default for FusionConfig {
             staleness_cost: 1.0,
             appearance_weight: 10.0,
             uncertainty_cost: 0.0,
+            new_object_cost: 0.0,
             confirm_hits: 3,
             tentative_timeout: 1.0,
             report_coast: 0.4,
@@ -166,7 +180,8 @@ pub const LOW_FRAME_RATE: f64 = 5.0;
 impl FusionConfig {
     /// Scales the time constants that are counted in frames to a camera frame period (2 Hz WILDTRACK
     /// annotations need longer windows than 10 fps video) and the trust in camera-track bindings;
-    /// below [`LOW_FRAME_RATE`] it also turns on the likelihood cost ([`FusionConfig::uncertainty_cost`]).
+    /// below [`LOW_FRAME_RATE`] it also turns on the likelihood cost ([`FusionConfig::uncertainty_cost`])
+    /// and the cost of a new object ([`FusionConfig::new_object_cost`]).
     pub fn for_frame_period(mut self, period: f64) -> Self {
         if period.is_finite() && period > 0.0 {
             self.predicted_after = self.predicted_after.max(1.5 * period);
@@ -179,6 +194,7 @@ impl FusionConfig {
             self.binding_weight *= (0.1 / period).powi(2).min(1.0);
             if period * LOW_FRAME_RATE > 1.0 {
                 self.uncertainty_cost = 1.0;
+                self.new_object_cost = self.gate_chi2;
             }
         }
         self
@@ -217,7 +233,7 @@ impl FusionConfig {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and > 0")));
             }
         }
-        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("uncertainty_cost", self.uncertainty_cost), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
+        for (n, v) in [("coast_after", self.coast_after), ("binding_weight", self.binding_weight), ("staleness_cost", self.staleness_cost), ("appearance_weight", self.appearance_weight), ("uncertainty_cost", self.uncertainty_cost), ("new_object_cost", self.new_object_cost), ("sync_window", self.sync_window), ("min_triangulation_angle_deg", self.min_triangulation_angle_deg), ("merge_chi2", self.merge_chi2), ("merge_time", self.merge_time)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrackingError::Config(format!("fusion.{n} = {v} must be finite and ≥ 0")));
             }
@@ -341,6 +357,13 @@ impl Fusion {
 
     /// Fuses the observations of one camera frame taken at `t`.
     pub fn update(&mut self, camera: usize, t: f64, observations: &[Observation]) {
+        self.update_instant(t, &[(camera, observations)]);
+    }
+
+    /// Fuses the frames several cameras took at the same instant `t` (synchronised cameras), each
+    /// camera's assignment decided with the others' evidence of the instant ([`instant`]). One
+    /// frame is the same as [`Fusion::update`].
+    pub fn update_instant(&mut self, t: f64, frames: &[(usize, &[Observation])]) {
         if !t.is_finite() {
             return;
         }
@@ -349,16 +372,56 @@ impl Fusion {
         for (o, (_, process)) in self.objects.iter_mut().zip(&processes) {
             o.filter = o.filter.predicted_by(t, process);
         }
-        let valid: Vec<&Observation> = observations.iter().filter(|o| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite())).collect();
-        let matches = associate::associate(&cfg, &self.objects, &self.bindings, camera, t, &valid);
-        let mut used = vec![false; valid.len()];
+        let valid: Vec<instant::CameraObservations> = frames
+            .iter()
+            .map(|(camera, observations)| {
+                let finite = |o: &&Observation| o.point.position.coords.iter().all(|v| v.is_finite()) && o.point.covariance.iter().all(|v| v.is_finite());
+                (*camera, observations.iter().filter(finite).collect())
+            })
+            .collect();
+        let plans = instant::joint_matches(&cfg, &self.objects, &self.bindings, t, &valid);
+        let joint = valid.len() > 1;
+        for ((camera, observations), matches) in valid.iter().zip(plans) {
+            self.fuse_frame(*camera, t, observations, matches, joint);
+        }
+        self.expire(t);
+        merge::merge_duplicates(self, t);
+        if let Some(records) = &mut self.records {
+            let process_of: HashMap<u64, Process> = processes.into_iter().collect();
+            for o in self.objects.iter().filter(|o| o.confirmed) {
+                // An object born in this frame has no earlier state: its model is never used.
+                let process = process_of.get(&o.id).copied().unwrap_or(Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY });
+                records.push(FilterRecord { id: o.id, filter: o.filter.clone(), process });
+            }
+        }
+    }
+
+    /// Fuses one camera's observations into the objects `matches` pairs them with; the rest, when
+    /// the frame is one of an instant's several (`joint`), may still join an object this camera has
+    /// not matched (other cameras of the instant have moved it, or started it), and otherwise start
+    /// objects.
+    fn fuse_frame(&mut self, camera: usize, t: f64, observations: &[&Observation], matches: Vec<(usize, usize)>, joint: bool) {
+        let cfg = self.config;
+        let mut used = vec![false; observations.len()];
         let mut matched_objects = Vec::new();
         for (i, j) in matches {
             used[i] = true;
             matched_objects.push(self.objects[j].id);
-            self.fuse_into(j, camera, t, valid[i]);
+            self.fuse_into(j, camera, t, observations[i]);
         }
-        for (i, obs) in valid.iter().enumerate() {
+        if joint && used.iter().any(|u| !u) {
+            let left: Vec<usize> = (0..observations.len()).filter(|&i| !used[i]).collect();
+            let left_obs: Vec<&Observation> = left.iter().map(|&i| observations[i]).collect();
+            let taken = matched_objects.clone();
+            let objects = &self.objects;
+            let late = associate::associate_among(&cfg, objects, &self.bindings, camera, t, &left_obs, |j| !taken.contains(&objects[j].id));
+            for (l, j) in late {
+                used[left[l]] = true;
+                matched_objects.push(self.objects[j].id);
+                self.fuse_into(j, camera, t, left_obs[l]);
+            }
+        }
+        for (i, obs) in observations.iter().enumerate() {
             // A degraded position (feet hidden, placed by the upper body) may refine an object but
             // not start one: alone it is too often a few metres off, and a wrong birth costs an
             // identity later.
@@ -367,9 +430,7 @@ impl Fusion {
                 self.next_id += 1;
                 let mut o = Object::new(id, &obs.class, t, &obs.point.position, &obs.point.covariance, cfg.speed_std);
                 o.last_method = obs.point.method;
-                if obs.point.degraded.is_none() {
-                    o.last_good = t;
-                }
+                o.last_good = t;
                 o.recent.push((camera, obs.track, t));
                 if let Some(e) = &obs.embedding {
                     o.saw_appearance(e, 0.9);
@@ -380,20 +441,10 @@ impl Fusion {
                 self.bind(camera, obs.track, id);
             }
         }
-        self.stats.observations += valid.len() as u64;
+        self.stats.observations += observations.len() as u64;
         for (a, &ida) in matched_objects.iter().enumerate() {
             for &idb in &matched_objects[a + 1..] {
                 self.distinct.insert((ida.min(idb), ida.max(idb)));
-            }
-        }
-        self.expire(t);
-        merge::merge_duplicates(self, t);
-        if let Some(records) = &mut self.records {
-            let process_of: HashMap<u64, Process> = processes.into_iter().collect();
-            for o in self.objects.iter().filter(|o| o.confirmed) {
-                // An object born in this frame has no earlier state: its model is never used.
-                let process = process_of.get(&o.id).copied().unwrap_or(Process { q_h: 0.0, q_v: 0.0, velocity_tau: f64::INFINITY });
-                records.push(FilterRecord { id: o.id, filter: o.filter.clone(), process });
             }
         }
     }
