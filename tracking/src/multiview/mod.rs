@@ -5,6 +5,13 @@
 //! The same pipeline runs offline (`sitetwin fuse` pushes a whole file, then [`SitePipeline::finish`])
 //! and live (a server pushes frames as they arrive). Output is a [`Step`] per distinct input
 //! timestamp, or per tick of a fixed clock ([`Cadence`]): every object considered present then.
+//!
+//! Offline, [`PipelineConfig::smoothing_lag`] holds each step and gives it smoothed. Live, the
+//! server needs both: the filtered step at once (its websocket) and the smoothed one once final
+//! (its stored history). [`PipelineConfig::revisions`] keeps `push`/`finish` giving the live steps
+//! and queues the smoothed ones for [`SitePipeline::take_revisions`]: the same smoother over the
+//! same records, so they are exactly what `sitetwin fuse` would give. A stream that stops leaves
+//! its last seconds held: [`SitePipeline::revise_held`] smooths them with what there is.
 
 pub mod frame_rate;
 pub mod refine;
@@ -158,6 +165,8 @@ pub struct SitePipeline {
     fps: f64,
     feet: Option<Vec<FootRecord>>,
     smoother: Option<smoothing::StepSmoother>,
+    /// With [`PipelineConfig::revisions`]: the smoothed steps not taken yet.
+    revisions: Option<Vec<Step>>,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -186,6 +195,11 @@ pub struct PipelineConfig {
     /// frames after it too ([`smoothing`]). `None` (the default, and what a live site needs): each
     /// step as soon as it is complete, from the frames up to it.
     pub smoothing_lag: Option<f64>,
+    /// With `smoothing_lag`: [`SitePipeline::push`] and [`SitePipeline::finish`] return the live
+    /// steps, as without it, and the smoothed steps wait for [`SitePipeline::take_revisions`] once
+    /// final. [`SitePipeline::revise_held`] (a live stream that stopped) queues the steps still
+    /// held too, smoothed with what there is. Off by default.
+    pub revisions: bool,
     /// Also fuse the boxes of camera tracks the tracker has not confirmed yet (a track's first box,
     /// and every box of a track it could not link to the next frame). Default in
     /// [`PipelineConfig::new`]: on below [`LOW_FRAME_RATE`] fps. There people move about a box width
@@ -210,6 +224,7 @@ impl PipelineConfig {
             in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
             smoothing_lag: None,
+            revisions: false,
             fuse_unconfirmed: fps < LOW_FRAME_RATE,
         }
     }
@@ -234,6 +249,9 @@ impl SitePipeline {
             && !(lag.is_finite() && lag > 0.0)
         {
             return Err(TrackingError::Input(format!("smoothing lag {lag} must be a positive number of seconds")));
+        }
+        if config.revisions && config.smoothing_lag.is_none() {
+            return Err(TrackingError::Input("revisions are the smoothed steps: they need a smoothing lag".into()));
         }
         match config.method {
             Method::Raymarch if map.is_none() => {
@@ -279,6 +297,7 @@ impl SitePipeline {
             fps: config.fps,
             feet: None,
             smoother: config.smoothing_lag.map(smoothing::StepSmoother::new),
+            revisions: config.revisions.then(Vec::new),
         })
     }
 
@@ -394,10 +413,41 @@ impl SitePipeline {
             // before it are final now, without waiting for a frame after them.
             self.ticks_before(s, self.buffer.released_through(), &mut steps);
         }
-        Ok(match &mut self.smoother {
-            Some(smoother) => smoother.push(self.fusion.take_records(), steps),
-            None => steps,
-        })
+        Ok(self.smooth(steps, false))
+    }
+
+    /// With [`PipelineConfig::revisions`], the smoothed steps queued since the last call, in time
+    /// order (a step comes again when [`SitePipeline::revise_held`] gave it before it was final);
+    /// otherwise none.
+    pub fn take_revisions(&mut self) -> Vec<Step> {
+        self.revisions.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// With [`PipelineConfig::revisions`]: queues the steps the smoother still holds, smoothed with
+    /// the frames so far, as the end of the input would give them, and keeps holding them: a live
+    /// stream that stopped gets its last seconds smoothed, and if it resumes they are queued again
+    /// once final. Queues nothing when nothing came in since the last call. Call it after
+    /// [`SitePipeline::finish`], which releases the frames held for re-ordering.
+    pub fn revise_held(&mut self) {
+        if let (Some(smoother), Some(queue)) = (&mut self.smoother, &mut self.revisions) {
+            queue.extend(smoother.push(self.fusion.take_records(), Vec::new()));
+            queue.extend(smoother.provisional());
+        }
+    }
+
+    /// Passes new steps through the smoother: the smoothed steps that are final (all of them at
+    /// `end`), or the steps themselves while the final smoothed ones are queued as revisions.
+    fn smooth(&mut self, steps: Vec<Step>, end: bool) -> Vec<Step> {
+        let Some(smoother) = &mut self.smoother else { return steps };
+        let records = self.fusion.take_records();
+        match &mut self.revisions {
+            Some(queue) => {
+                queue.extend(smoother.push(records, steps.clone()));
+                steps
+            }
+            None if end => smoother.finish(records, steps),
+            None => smoother.push(records, steps),
+        }
     }
 
     /// End of input, or a pause in it (a live site whose cameras went quiet): releases and processes
@@ -411,10 +461,7 @@ impl SitePipeline {
         if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
             steps.push(self.step(t));
         }
-        Ok(match &mut self.smoother {
-            Some(smoother) => smoother.finish(self.fusion.take_records(), steps),
-            None => steps,
-        })
+        Ok(self.smooth(steps, true))
     }
 
     /// The objects present at `t`; a predicted object (no camera saw it lately) is kept on the
@@ -566,6 +613,76 @@ mod tests {
         }
         pipeline.finish().unwrap();
         (fuse_unconfirmed, pipeline.stats().observations)
+    }
+
+    /// One person walking across the camera of [`observations_of_unlinkable_boxes`] at 10 fps, its
+    /// box jittered by a few pixels, through a pipeline set by `tune`; `pause_at`: frames after
+    /// which the input pauses (a live server's idle flush). Returns the steps `push`/`finish` gave
+    /// and the revisions taken after each call.
+    fn walk(tune: impl Fn(&mut PipelineConfig), pause_at: &[u64]) -> (Vec<Step>, Vec<Step>) {
+        let intrinsics = Intrinsics { fx: 500.0, fy: 500.0, cx: 319.5, cy: 179.5, distortion: Distortion::default() };
+        let extrinsics = Extrinsics::look_at(&Point3::new(0.0, -20.0, 8.0), &Point3::new(0.0, 0.0, 0.0)).unwrap();
+        let setup = CameraSetup { name: "a".into(), camera: Camera::new(640, 360, intrinsics, extrinsics).unwrap(), homography: None, tracker: None };
+        let points: Vec<Point3<f64>> = (-60..=60).flat_map(|i| (-60..=60).map(move |j| Point3::new(i as f64 * 0.5, j as f64 * 0.5, 0.0))).collect();
+        let map = Arc::new(SurfaceMap::build(&points, Default::default()).unwrap());
+        let mut config = PipelineConfig::new(Method::Raymarch, 10.0);
+        tune(&mut config);
+        let mut pipeline = SitePipeline::new(vec![setup], Some(map), config).unwrap();
+        let (mut steps, mut revisions) = (Vec::new(), Vec::new());
+        for k in 0..80u64 {
+            let jitter = [3.0, -2.0, -4.0, 1.0, 4.0, -1.0][k as usize % 6];
+            let mut det = Detection::new(BBox::from_tlwh(200.0 + 3.0 * k as f64 + jitter, 148.0 - jitter, 16.0, 42.0), 1.0);
+            det.class = Some("person".into());
+            steps.extend(pipeline.push(CameraFrame { camera: 0, frame: k, t: k as f64 / 10.0, detections: vec![det], motion: None }).unwrap());
+            if pause_at.contains(&k) {
+                steps.extend(pipeline.finish().unwrap());
+                pipeline.revise_held();
+            }
+            revisions.extend(pipeline.take_revisions());
+        }
+        steps.extend(pipeline.finish().unwrap());
+        pipeline.revise_held();
+        revisions.extend(pipeline.take_revisions());
+        (steps, revisions)
+    }
+
+    #[test]
+    fn revisions_leave_the_live_steps_alone_and_are_the_offline_smoothed_steps() {
+        let (live, none) = walk(|_| {}, &[]);
+        assert!(none.is_empty(), "no revisions unless asked for");
+        assert!(live.iter().filter(|s| !s.objects.is_empty()).count() > 50, "the walker is fused: {} steps, {} with objects", live.len(), live.iter().filter(|s| !s.objects.is_empty()).count());
+        let (offline, _) = walk(|c| c.smoothing_lag = Some(1.0), &[]);
+        let revised = |c: &mut PipelineConfig| {
+            c.smoothing_lag = Some(1.0);
+            c.revisions = true;
+        };
+        let (same_live, revisions) = walk(revised, &[]);
+        assert_eq!(same_live, live, "the live steps are those of a pipeline without revisions");
+        assert_eq!(revisions, offline, "the revisions are the offline smoothed steps");
+        assert!(offline.iter().zip(&live).any(|(s, l)| s.objects.iter().zip(&l.objects).any(|(a, b)| a.position != b.position)), "smoothing moved positions");
+
+        // Pauses give the held steps early, smoothed with what there is; the later frames revise them
+        // again, so the last revision of each step is (nearly) the offline one.
+        let (paused_live, paused) = walk(revised, &[30, 31, 55]);
+        assert_eq!(paused_live, live, "pauses change no live step (frames arrive in order)");
+        assert!(paused.len() > offline.len(), "the pauses gave steps before they were final");
+        let mut last: Vec<Step> = Vec::new();
+        for r in paused {
+            match last.iter_mut().find(|s| s.t == r.t) {
+                Some(s) => *s = r,
+                None => last.push(r),
+            }
+        }
+        // Not bit for bit: a pause hands the smoother its records in other chunks, so a step may be
+        // final with a few more or fewer frames after it than the lag.
+        assert_eq!(last.iter().map(|s| s.t).collect::<Vec<_>>(), offline.iter().map(|s| s.t).collect::<Vec<_>>());
+        let worst = last
+            .iter()
+            .zip(&offline)
+            .flat_map(|(a, b)| a.objects.iter().zip(&b.objects).map(|(p, q)| (p.position - q.position).norm()))
+            .fold(0.0, f64::max);
+        eprintln!("paused run: final revisions within {worst:.2e} m of the offline smoothed steps");
+        assert!(worst < 0.02, "a paused run's final revisions are within {worst} m of the offline ones");
     }
 
     #[test]

@@ -8,6 +8,11 @@
 //!
 //! Past a couple of seconds a later frame says almost nothing more about an earlier position of a
 //! walking person (the process noise forgets it), so the default lag of `sitetwin fuse` is 2 s.
+//!
+//! A live server cannot call [`StepSmoother::finish`] when its cameras pause: they may resume, and
+//! the held steps would then be final without the frames after the pause. [`StepSmoother::provisional`]
+//! gives the held steps smoothed with what there is and keeps them, so a stream that ends still gets
+//! every step smoothed (as `finish` would), and one that resumes revises them again once final.
 
 use std::collections::VecDeque;
 
@@ -22,12 +27,15 @@ pub struct StepSmoother {
     chains: Chains,
     pending: VecDeque<Step>,
     newest: f64,
+    /// Records or steps came in since the last [`StepSmoother::provisional`]: a pause that repeats
+    /// (a server's idle flush every few hundred milliseconds) asks again, with nothing new to say.
+    changed: bool,
 }
 
 impl StepSmoother {
     /// A smoother that releases a step once `lag` seconds (> 0) of later frames are recorded.
     pub fn new(lag: f64) -> StepSmoother {
-        StepSmoother { lag, chains: Chains::new(), pending: VecDeque::new(), newest: f64::NEG_INFINITY }
+        StepSmoother { lag, chains: Chains::new(), pending: VecDeque::new(), newest: f64::NEG_INFINITY, changed: false }
     }
 
     /// Takes the fusion's new records and the pipeline's new steps; returns the steps that are
@@ -50,12 +58,24 @@ impl StepSmoother {
         self.release(f64::INFINITY)
     }
 
+    /// The steps held, smoothed with every record taken so far, without releasing them: the same
+    /// states [`StepSmoother::finish`] would give them now. Empty when nothing came in since the
+    /// last call.
+    pub fn provisional(&mut self) -> Vec<Step> {
+        if !std::mem::take(&mut self.changed) || self.pending.is_empty() {
+            return Vec::new();
+        }
+        self.chains.smooth();
+        self.pending.iter().cloned().map(|step| self.smoothed(step)).collect()
+    }
+
     /// Steps held.
     pub fn held(&self) -> usize {
         self.pending.len()
     }
 
     fn take(&mut self, records: Vec<FilterRecord>, steps: Vec<Step>) {
+        self.changed |= !records.is_empty() || !steps.is_empty();
         for r in records {
             self.newest = self.newest.max(r.filter.t);
             self.chains.push(r);
@@ -67,24 +87,29 @@ impl StepSmoother {
         self.chains.smooth();
         let mut out = Vec::new();
         while self.pending.front().is_some_and(|s| s.t <= until) {
-            let Some(mut step) = self.pending.pop_front() else { break };
-            for o in &mut step.objects {
-                let Some(s) = self.chains.at(o.id, step.t) else { continue };
-                let z = o.position.z;
-                o.position = s.position();
-                if o.predicted {
-                    // The pipeline put a coasting object on the terrain; the smoothed height is
-                    // no better informed than the filter's was.
-                    o.position.z = z;
-                }
-                o.covariance = s.position_covariance();
-                o.velocity = s.velocity();
-            }
-            out.push(step);
+            let Some(step) = self.pending.pop_front() else { break };
+            out.push(self.smoothed(step));
         }
         let keep_from = self.pending.front().map_or(until, |s| s.t);
         self.chains.forget_before(keep_from);
         out
+    }
+
+    /// `step` with its objects' states as of the last [`Chains::smooth`].
+    fn smoothed(&self, mut step: Step) -> Step {
+        for o in &mut step.objects {
+            let Some(s) = self.chains.at(o.id, step.t) else { continue };
+            let z = o.position.z;
+            o.position = s.position();
+            if o.predicted {
+                // The pipeline put a coasting object on the terrain; the smoothed height is
+                // no better informed than the filter's was.
+                o.position.z = z;
+            }
+            o.covariance = s.position_covariance();
+            o.velocity = s.velocity();
+        }
+        step
     }
 }
 
@@ -137,5 +162,51 @@ mod tests {
         let e = estimate(9, &f);
         let got = lone.finish(Vec::new(), vec![Step { t: 1.0, objects: vec![e.clone()] }]);
         assert_eq!(got[0].objects[0], e);
+    }
+
+    #[test]
+    fn provisional_steps_are_what_finish_gives_and_stay_held() {
+        let process = Process { q_h: 0.3, q_v: 0.1, velocity_tau: f64::INFINITY };
+        let r = Matrix3::from_diagonal(&Vector3::new(0.16, 0.01, 0.01));
+        let (mut live, mut offline) = (StepSmoother::new(1.0), StepSmoother::new(1.0));
+        let mut f = CvFilter::new(0.0, &Point3::origin(), &r, 1.5);
+        let (mut released, mut offline_out) = (Vec::new(), Vec::new());
+        let mut feed = |k: usize, f: &mut CvFilter, live: &mut StepSmoother, offline: &mut StepSmoother| {
+            let t = k as f64 * 0.04;
+            *f = f.predicted_by(t, &process);
+            f.update(&Point3::new(t + if k % 2 == 0 { 0.4 } else { -0.4 }, 0.0, 0.0), &r);
+            let record = FilterRecord { id: 3, filter: f.clone(), process };
+            let step = Step { t, objects: vec![estimate(3, f)] };
+            (live.push(vec![record.clone()], vec![step.clone()]), offline.push(vec![record], vec![step]))
+        };
+        for k in 0..60 {
+            let (a, b) = feed(k, &mut f, &mut live, &mut offline);
+            released.extend(a);
+            offline_out.extend(b);
+        }
+        // A pause: the held steps smoothed as finish would, still held; asking again says nothing new.
+        let held = live.held();
+        let pause = live.provisional();
+        assert!(held > 0 && pause.len() == held);
+        assert!(live.provisional().is_empty(), "nothing new since the last call");
+        assert_eq!(live.held(), held);
+        let mut ended = StepSmoother::new(1.0);
+        let mut g = CvFilter::new(0.0, &Point3::origin(), &r, 1.5);
+        let mut all = Vec::new();
+        for k in 0..60 {
+            all.extend(feed(k, &mut g, &mut ended, &mut StepSmoother::new(1.0)).0);
+        }
+        all.extend(ended.finish(Vec::new(), Vec::new()));
+        assert_eq!(all[all.len() - held..], pause[..], "a pause's steps are those the end of the input gives");
+        // The frames resume: the held steps come out again, final, as if there had been no pause.
+        for k in 60..200 {
+            let (a, b) = feed(k, &mut f, &mut live, &mut offline);
+            released.extend(a);
+            offline_out.extend(b);
+        }
+        released.extend(live.finish(Vec::new(), Vec::new()));
+        offline_out.extend(offline.finish(Vec::new(), Vec::new()));
+        assert_eq!(released, offline_out);
+        assert_ne!(pause.last(), released.iter().find(|s| Some(s.t) == pause.last().map(|p| p.t)), "the last held step was revised with later frames");
     }
 }
