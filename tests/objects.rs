@@ -1,7 +1,7 @@
 //! The fused object database and the history API, on SQLite and PostgreSQL: steps go in through
 //! `ObjectStore` exactly as the live pipeline hands them over, and every endpoint is checked against
 //! the steps that were written (positions, WGS84, formats, pagination, down-sampling, `at=`
-//! semantics, filters, idempotent re-writes, retention, refusals).
+//! semantics, filters, idempotent re-writes, smoothed revisions, retention, refusals).
 
 mod common;
 
@@ -142,6 +142,7 @@ fn check_point(sc: &Scenario, id: &str, p: &Value) {
     assert_eq!(p["method"], want.method.as_str());
     assert_eq!(p["predicted"], want.predicted);
     assert_eq!(p["degraded"], want.degraded);
+    assert_eq!(p["smoothed"], false, "stored as the live step gave it");
     assert_eq!(p["map_version"], 3);
     let sources: Vec<(String, String, u64)> = p["sources"]
         .as_array()
@@ -407,6 +408,90 @@ async fn rewrites_are_idempotent(app: &TestApp) {
     assert_eq!(app.state.objects.last_t(&sc.site).await.unwrap(), Some((t_of(HZ * SECONDS - 1) * 1e6).round() as i64));
 }
 on_both_backends!(rewrites_are_idempotent, rewrites_are_idempotent);
+
+/// Positions of a site stored, over every object.
+async fn position_count(app: &TestApp, site: &str) -> i64 {
+    sqlx::query_scalar("SELECT COUNT(*) FROM positions WHERE site_id = $1").bind(site).fetch_one(app.state.db.pool()).await.unwrap()
+}
+
+/// `step`'s objects with their position, velocity and covariance moved, as a smoother revises them.
+fn smoothed(step: &FusedStep, dx: f64) -> Arc<FusedStep> {
+    let mut s = step.clone();
+    for o in &mut s.objects {
+        o.position[0] += dx;
+        o.wgs84 = wgs84(o.position);
+        o.velocity[1] += 0.25;
+        o.covariance[0][0] *= 0.5;
+    }
+    Arc::new(s)
+}
+
+async fn revisions_change_only_stored_rows(app: &TestApp) {
+    let sc = stored_scenario(app, "revisions").await;
+    let before = position_count(app, &sc.site).await;
+    let page = get(app, &format!("/api/v1/objects/{}/trajectory?limit=10000", sc.walker)).await;
+    assert!(page["points"].as_array().unwrap().iter().all(|p| p["smoothed"] == false), "live steps are stored as filtered");
+
+    // Step 10 revised twice (a pause, then final), and delivered again: the last one stays.
+    let first = smoothed(&sc.steps[10], 0.3);
+    let last = smoothed(&sc.steps[10], 0.5);
+    for r in [&first, &last, &last] {
+        app.state.objects.revise(r.clone()).await.unwrap();
+    }
+    // A revision naming an object and a time that were never stored.
+    let mut ghost = (*smoothed(&sc.steps[11], 0.5)).clone();
+    ghost.objects[0].id = "obj_ghost".into();
+    app.state.objects.revise(Arc::new(ghost)).await.unwrap();
+    app.state.objects.revise(Arc::new(FusedStep { t: T0 + 1000.0, ..(*last).clone() })).await.unwrap();
+    app.state.objects.flush().await.unwrap();
+    assert_eq!(position_count(app, &sc.site).await, before, "a revision creates no row");
+    let (s, _) = app.json(request("GET", "/api/v1/objects/obj_ghost")).await;
+    assert_eq!(s, 404, "nor an object");
+    let page = get(app, &format!("/api/v1/objects/{}/trajectory?limit=10000", sc.walker)).await;
+    let points = page["points"].as_array().unwrap();
+    assert_eq!(points.len(), HZ * SECONDS);
+    let want = last.objects.iter().find(|o| o.id == sc.walker).unwrap();
+    let p = &points[10];
+    assert_eq!(p["smoothed"], true);
+    for k in 0..3 {
+        close(f(&p["position"][k]), want.position[k], "revised position");
+        close(f(&p["velocity"][k]), want.velocity[k], "revised velocity");
+        for j in 0..3 {
+            close(f(&p["covariance"][k][j]), want.covariance[k][j], "revised covariance");
+        }
+    }
+    close(f(&p["wgs84"]["lon"]), want.wgs84[1], "revised WGS84");
+    assert_eq!((p["method"].as_str(), p["predicted"].as_bool()), (Some(want.method.as_str()), Some(want.predicted)), "the flags stay the step's");
+    assert_eq!(points[11]["smoothed"], false);
+    check_point(&sc, &sc.walker, &points[11]);
+    let geo = get(app, &format!("/api/v1/objects/{}/trajectory?limit=10000&format=geojson", sc.walker)).await;
+    let flags: Vec<bool> = geo["properties"]["smoothed"].as_array().unwrap().iter().map(|v| v.as_bool().unwrap()).collect();
+    assert_eq!(flags.iter().filter(|b| **b).count(), 1);
+    assert!(flags[10]);
+    let mf = get(app, &format!("/api/v1/objects/{}/trajectory?limit=10000&format=mfjson", sc.walker)).await;
+    assert_eq!(mf["temporalProperties"][0]["smoothed"]["values"][10], "true");
+    assert_eq!(mf["temporalProperties"][0]["smoothed"]["values"][11], "false");
+
+    // A step and its revision in one batch: the row is inserted, then revised.
+    let next = Arc::new(FusedStep { t: t_of(HZ * SECONDS), ..(*sc.steps[HZ * SECONDS - 1]).clone() });
+    app.state.objects.write(next.clone()).await.unwrap();
+    app.state.objects.revise(smoothed(&next, 0.5)).await.unwrap();
+    app.state.objects.flush().await.unwrap();
+    let tail = get(app, &format!("/api/v1/objects/{}/trajectory?lastN=1", sc.walker)).await;
+    assert_eq!(tail["points"][0]["smoothed"], true);
+    close(f(&tail["points"][0]["position"][0]), input(&sc, &sc.walker, HZ * SECONDS - 1).position[0] + 0.5, "revised in the same batch");
+
+    // Rows retention removed stay removed.
+    let store = ObjectStore::start(app.state.db.clone(), StoreConfig::default().with_retention(Some(Duration::from_secs(15))).with_retention_interval(Duration::from_secs(3600)));
+    assert!(store.run_retention().await.unwrap() > 0);
+    let kept = position_count(app, &sc.site).await;
+    store.revise(smoothed(&sc.steps[10], 0.7)).await.unwrap();
+    store.flush().await.unwrap();
+    assert_eq!(position_count(app, &sc.site).await, kept);
+    let page = get(app, &format!("/api/v1/objects/{}/trajectory?limit=10000&from={}&to={}", sc.walker, T0, T0 + 10.0)).await;
+    assert!(page["points"].as_array().unwrap().is_empty(), "{page}");
+}
+on_both_backends!(revisions_change_only_stored_rows, revisions_change_only_stored_rows);
 
 async fn retention_deletes_only_old_rows(app: &TestApp) {
     // A second store on the same database, keeping 15 s before each site's newest step.

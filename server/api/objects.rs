@@ -71,6 +71,9 @@ pub struct PositionJson {
     pub predicted: bool,
     /// Fell back to weaker cues.
     pub degraded: bool,
+    /// Position, covariance and velocity were revised with the frames after it (the live
+    /// pipeline's fixed-lag smoothing, `serve --smoothing-lag`); `false`: as filtered live.
+    pub smoothed: bool,
     /// The camera tracks that saw it.
     pub sources: Vec<SourceJson>,
     /// The map version it was computed on (null: no map).
@@ -90,6 +93,7 @@ impl From<PositionRow> for PositionJson {
             method: p.method,
             predicted: p.predicted,
             degraded: p.degraded,
+            smoothed: p.smoothed,
             sources: p.sources.into_iter().map(|s| SourceJson { camera_id: s.camera_id, camera: s.camera, track: s.track }).collect(),
             map_version: p.map_version,
         }

@@ -2,13 +2,18 @@
 //! Moving Features JSON.
 //!
 //! - `json`: every stored field of each position (site frame, WGS84, covariance, velocity, flags,
-//!   sources, map version).
+//!   sources, map version, `smoothed`).
 //! - `geojson`: one `Feature` whose geometry is a `LineString` of WGS84 `[lon, lat, h]` (a `Point`
 //!   for a single position, `null` for none), the times in `properties.times` (RFC 3339) and
-//!   `properties.t` (seconds), index for index.
+//!   `properties.t` (seconds) and whether each was smoothed in `properties.smoothed`, index for index.
 //! - `mfjson`: an MF-JSON (OGC 19-045r3) `Feature` whose `temporalGeometry` is a `MovingPoint`
 //!   with `coordinates` `[lon, lat, h]`, `datetimes` (RFC 3339) and `interpolation: Linear`, CRS
-//!   OGC CRS84h (lon, lat, ellipsoidal height) and the Gregorian ISO 8601 TRS.
+//!   OGC CRS84h (lon, lat, ellipsoidal height) and the Gregorian ISO 8601 TRS; whether each point
+//!   was smoothed is a temporal property `smoothed` (`Text`, `"true"`/`"false"`, `Discrete`) on the
+//!   same datetimes.
+//!
+//! A position is `smoothed` once the live pipeline revised it with the frames after it (`serve
+//! --smoothing-lag`); the newest seconds of a running stream are still the filtered live ones.
 //!
 //! Pages (at most `limit` positions) are walked with `next_cursor`, a top-level member in every
 //! format. `max_points` down-samples: the range is cut into `max_points` equal time buckets and the
@@ -215,6 +220,14 @@ fn time_seconds(p: &TrackPoint) -> f64 {
     seconds(p.t_us)
 }
 
+fn smoothed(p: &TrackPoint) -> bool {
+    p.smoothed
+}
+
+fn smoothed_text(p: &TrackPoint) -> &'static str {
+    if p.smoothed { "true" } else { "false" }
+}
+
 /// The object's own members, MF-JSON's `properties`.
 #[derive(Serialize)]
 struct ObjectProperties<'a> {
@@ -248,6 +261,7 @@ struct GeoJsonProperties<'a> {
     class: &'a str,
     times: Each<'a, String>,
     t: Each<'a, f64>,
+    smoothed: Each<'a, bool>,
 }
 
 fn as_geojson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option<String>) -> GeoJsonDoc<'a> {
@@ -266,6 +280,7 @@ fn as_geojson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Optio
             class: &o.class,
             times: Each(points, time_text),
             t: Each(points, time_seconds),
+            smoothed: Each(points, smoothed),
         },
         next_cursor,
     }
@@ -280,6 +295,9 @@ struct MfJsonDoc<'a> {
     properties: ObjectProperties<'a>,
     #[serde(rename = "temporalGeometry")]
     temporal_geometry: MovingPoint<'a>,
+    /// Absent for no positions.
+    #[serde(rename = "temporalProperties", skip_serializing_if = "Option::is_none")]
+    temporal_properties: Option<[SmoothedProperty<'a>; 1]>,
     crs: Value,
     trs: Value,
     /// First and last time; absent for no positions.
@@ -297,6 +315,21 @@ struct MovingPoint<'a> {
     interpolation: &'static str,
 }
 
+/// MF-JSON temporal properties on the track's datetimes: whether each point was smoothed.
+#[derive(Serialize)]
+struct SmoothedProperty<'a> {
+    datetimes: Each<'a, String>,
+    smoothed: ParametricValues<'a>,
+}
+
+#[derive(Serialize)]
+struct ParametricValues<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    values: Each<'a, &'static str>,
+    interpolation: &'static str,
+}
+
 fn as_mfjson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option<String>) -> MfJsonDoc<'a> {
     MfJsonDoc {
         kind: "Feature",
@@ -308,6 +341,12 @@ fn as_mfjson<'a>(o: &'a ObjectRow, points: &'a [TrackPoint], next_cursor: Option
             datetimes: Each(points, time_text),
             interpolation: "Linear",
         },
+        temporal_properties: (!points.is_empty()).then(|| {
+            [SmoothedProperty {
+                datetimes: Each(points, time_text),
+                smoothed: ParametricValues { kind: "Text", values: Each(points, smoothed_text), interpolation: "Discrete" },
+            }]
+        }),
         crs: json!({ "type": "Name", "properties": { "name": "urn:ogc:def:crs:OGC::CRS84h" } }),
         trs: json!({ "type": "Link", "properties": { "type": "OGCDEF", "href": "http://www.opengis.net/def/uom/ISO-8601/0/Gregorian" } }),
         time: points.first().zip(points.last()).map(|(first, last)| [time_text(first), time_text(last)]),
@@ -335,7 +374,9 @@ mod tests {
     }
 
     fn track(n: usize) -> Vec<TrackPoint> {
-        (0..n).map(|i| TrackPoint { t_us: 1_700_000_000_000_000 + i as i64 * 100_000, wgs84: [47.37 + i as f64 * 1e-6, 8.54, 408.25] }).collect()
+        (0..n)
+            .map(|i| TrackPoint { t_us: 1_700_000_000_000_000 + i as i64 * 100_000, wgs84: [47.37 + i as f64 * 1e-6, 8.54, 408.25], smoothed: i + 1 < n })
+            .collect()
     }
 
     /// The members each document had when it was built as a `serde_json::Value` (key order aside).
@@ -362,6 +403,7 @@ mod tests {
                     "object_id": "obj_a", "site_id": "site_b", "class": "person",
                     "times": points.iter().map(|p| rfc3339(p.t_us)).collect::<Vec<_>>(),
                     "t": points.iter().map(|p| seconds(p.t_us)).collect::<Vec<_>>(),
+                    "smoothed": points.iter().map(|p| p.smoothed).collect::<Vec<_>>(),
                 },
                 "next_cursor": if n == 3 { json!("abc") } else { Value::Null },
             });
@@ -391,6 +433,9 @@ mod tests {
             });
             if n > 0 {
                 want["time"] = json!([datetimes[0], datetimes[n - 1]]);
+                let values: Vec<&str> = points.iter().map(|p| if p.smoothed { "true" } else { "false" }).collect();
+                assert_eq!(values, ["true", "false"], "the newest point is still the live one");
+                want["temporalProperties"] = json!([{ "datetimes": datetimes, "smoothed": { "type": "Text", "values": values, "interpolation": "Discrete" } }]);
             }
             assert_eq!(as_value(&as_mfjson(&o, &points, None)), want, "{n} points");
         }

@@ -296,6 +296,7 @@ fn synthetic_position(id: &str, k: usize, t_us: i64) -> PositionRow {
         method: "raymarch".into(),
         predicted: false,
         degraded: false,
+        smoothed: true,
         sources: vec![SourceRow { camera_id: "cam_bench00".into(), camera: "cam0".into(), track: k as u64 }],
         map_version: Some(1),
     }

@@ -10,6 +10,10 @@
 //! an ingest batch.
 //!
 //! Positions are keyed by (object, t): a step delivered twice (a re-send after a crash) stores once.
+//! A smoothed revision ([`ObjectStore::revise`]) travels the same channel behind the step it revises
+//! and goes into the same kind of batch: it updates the positions of its objects at its time and
+//! marks them smoothed, and only rows that exist, so a revision delivered twice, or one of a step
+//! that was never stored or that retention removed, changes nothing more.
 //! Retention runs in the writer between batches, deleting positions older than `retention` before
 //! the site's newest step, a chunk at a time (a backlog in 250 ms slices with batches committed in
 //! between), then the objects left without positions.
@@ -105,6 +109,7 @@ pub enum StoreError {
 
 enum Message {
     Step(Arc<FusedStep>),
+    Revise(Arc<FusedStep>),
     Flush(oneshot::Sender<()>),
     RetainNow(oneshot::Sender<u64>),
 }
@@ -144,7 +149,14 @@ impl ObjectStore {
         self.tx.send(Message::Step(step)).await.map_err(|_| StoreError::Closed)
     }
 
-    /// Resolves once every step written before this call is committed (waiting out a database outage).
+    /// Queues a smoothed revision of a step written before; waits while the queue is full.
+    /// Refuses one with unstorable values.
+    pub async fn revise(&self, step: Arc<FusedStep>) -> Result<(), StoreError> {
+        validate(&step)?;
+        self.tx.send(Message::Revise(step)).await.map_err(|_| StoreError::Closed)
+    }
+
+    /// Resolves once every step (and revision) written before this call is committed (waiting out a database outage).
     pub async fn flush(&self) -> Result<(), StoreError> {
         let (done, wait) = oneshot::channel();
         self.tx.send(Message::Flush(done)).await.map_err(|_| StoreError::Closed)?;

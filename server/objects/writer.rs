@@ -1,5 +1,5 @@
-//! The writer task: gathers queued steps into batches, commits each in one transaction, retries
-//! transient failures with back-off, and runs retention between batches.
+//! The writer task: gathers queued steps and smoothed revisions into batches, commits each in one
+//! transaction, retries transient failures with back-off, and runs retention between batches.
 //!
 //! A failure is transient unless the database says a row itself is wrong (a constraint violation:
 //! a step naming a site that was deleted meanwhile). Such a batch is replayed step by step so only
@@ -10,6 +10,8 @@ use std::time::Duration;
 
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::Instant;
+
+use std::sync::Arc;
 
 use super::{Message, StoreConfig, retention};
 use crate::storage::Db;
@@ -33,7 +35,7 @@ pub(super) async fn run(db: Db, config: StoreConfig, mut rx: mpsc::Receiver<Mess
             }
         };
         let Some(first) = first else { break };
-        let mut steps: Vec<std::sync::Arc<FusedStep>> = Vec::new();
+        let mut steps: Vec<Write> = Vec::new();
         let mut flushes: Vec<oneshot::Sender<()>> = Vec::new();
         let mut retain: Vec<oneshot::Sender<u64>> = Vec::new();
         let mut rows = 0;
@@ -45,7 +47,11 @@ pub(super) async fn run(db: Db, config: StoreConfig, mut rx: mpsc::Receiver<Mess
             match next.take() {
                 Some(Message::Step(s)) => {
                     rows += s.objects.len();
-                    steps.push(s);
+                    steps.push(Write::Step(s));
+                }
+                Some(Message::Revise(s)) => {
+                    rows += s.objects.len();
+                    steps.push(Write::Revision(s));
                 }
                 Some(Message::Flush(done)) => flushes.push(done),
                 Some(Message::RetainNow(done)) => retain.push(done),
@@ -75,19 +81,37 @@ pub(super) async fn run(db: Db, config: StoreConfig, mut rx: mpsc::Receiver<Mess
     }
 }
 
-/// Commits the steps, retrying until done (see the module docs for what is given up on).
-async fn commit(db: &Db, config: &StoreConfig, steps: &[std::sync::Arc<FusedStep>]) {
+/// One queued write, in queue order.
+enum Write {
+    Step(Arc<FusedStep>),
+    Revision(Arc<FusedStep>),
+}
+
+impl Write {
+    fn step(&self) -> &FusedStep {
+        match self {
+            Write::Step(s) | Write::Revision(s) => s,
+        }
+    }
+}
+
+/// Commits the steps and revisions, retrying until done (see the module docs for what is given up on).
+async fn commit(db: &Db, config: &StoreConfig, steps: &[Write]) {
     if steps.is_empty() {
         return;
     }
     let mut batch = WriteBatch::default();
-    for s in steps {
-        batch.add(s);
+    for w in steps {
+        match w {
+            Write::Step(s) => batch.add(s),
+            Write::Revision(s) => batch.revise(s),
+        }
     }
     match commit_with_retry(db, config, &batch).await {
         Ok(()) => {}
         Err(e) if steps.len() == 1 => {
-            tracing::error!(site = %steps[0].site_id, t = steps[0].t, error = %e, "dropping a fused step the database refuses");
+            let s = steps[0].step();
+            tracing::error!(site = %s.site_id, t = s.t, error = %e, "dropping a fused step the database refuses");
         }
         Err(_) => {
             for s in steps {

@@ -13,6 +13,7 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
     (3, "cameras", include_str!("../../migrations/0003_cameras.sql")),
     (4, "objects", include_str!("../../migrations/0004_objects.sql")),
     (5, "ingest", include_str!("../../migrations/0005_ingest.sql")),
+    (6, "smoothed_positions", include_str!("../../migrations/0006_smoothed_positions.sql")),
 ];
 
 pub(super) async fn run(db: &Db) -> Result<(), StorageError> {

@@ -4,7 +4,8 @@
 //! [`WriteBatch`] per transaction: multi-row inserts (16 rows per statement on SQLite, 400 on PostgreSQL,
 //! see `write`), objects and bindings upserted with their first/last seen
 //! widened, positions inserted with `ON CONFLICT DO NOTHING` on the (object, t) key so a re-delivered
-//! step adds nothing. Reads serve the history API; each is one indexed query.
+//! step adds nothing, and smoothed revisions applied as updates of existing rows on the same key (a
+//! revision never creates a row). Reads serve the history API; each is one indexed query.
 
 mod read;
 mod write;
@@ -77,6 +78,9 @@ pub struct PositionRow {
     pub predicted: bool,
     /// Fell back to weaker cues.
     pub degraded: bool,
+    /// Position, covariance and velocity were revised with the frames after it (fixed-lag
+    /// smoothing); otherwise as the live pipeline filtered them.
+    pub smoothed: bool,
     /// Contributing camera tracks.
     pub sources: Vec<SourceRow>,
     /// Map version the position was computed on.

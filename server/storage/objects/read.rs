@@ -9,7 +9,7 @@ use crate::storage::{Db, StorageError};
 /// A position as a read decodes it: which `positions` columns it needs, and how it is built from them.
 ///
 /// Each history query selects only the columns its answer shows (a GeoJSON or MF-JSON track needs
-/// four of the 21, a JSON page all of them): on SQLite every selected value is copied by the worker
+/// five of the 22, a JSON page all of them): on SQLite every selected value is copied by the worker
 /// thread and converted again into an `AnyRow`, so a column not read is work not done. Columns are
 /// read by index, in the order [`PositionRead::COLUMNS`] lists them, starting at `first`.
 pub trait PositionRead: Sized {
@@ -23,7 +23,7 @@ pub trait PositionRead: Sized {
 
 impl PositionRead for PositionRow {
     const COLUMNS: &'static str = "p.t_us, p.x, p.y, p.z, p.lat, p.lon, p.h, p.cxx, p.cxy, p.cxz, p.cyy, p.cyz, p.czz, \
-         p.vx, p.vy, p.vz, p.method, p.predicted, p.degraded, p.sources, p.map_version";
+         p.vx, p.vy, p.vz, p.method, p.predicted, p.degraded, p.sources, p.map_version, p.smoothed";
 
     fn decode(object_id: &str, row: &AnyRow, first: usize) -> Result<Self, sqlx::Error> {
         let f = |i: usize| row.try_get::<f64, _>(first + i);
@@ -40,6 +40,7 @@ impl PositionRead for PositionRow {
             degraded: row.try_get::<i64, _>(first + 18)? != 0,
             sources: serde_json::from_str(sources).map_err(|e| sqlx::Error::Decode(Box::new(e)))?,
             map_version: row.try_get(first + 20)?,
+            smoothed: row.try_get::<i64, _>(first + 21)? != 0,
         })
     }
 
@@ -48,20 +49,26 @@ impl PositionRead for PositionRow {
     }
 }
 
-/// A point of a track: when and where in WGS84, all that GeoJSON and MF-JSON show.
+/// A point of a track: when and where in WGS84 and whether smoothed, all that GeoJSON and MF-JSON show.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackPoint {
     /// Site clock, µs.
     pub t_us: i64,
     /// WGS84 latitude, longitude (degrees), ellipsoidal height (m).
     pub wgs84: [f64; 3],
+    /// Revised with the frames after it ([`PositionRow::smoothed`]).
+    pub smoothed: bool,
 }
 
 impl PositionRead for TrackPoint {
-    const COLUMNS: &'static str = "p.t_us, p.lat, p.lon, p.h";
+    const COLUMNS: &'static str = "p.t_us, p.lat, p.lon, p.h, p.smoothed";
 
     fn decode(_object_id: &str, row: &AnyRow, first: usize) -> Result<Self, sqlx::Error> {
-        Ok(TrackPoint { t_us: row.try_get(first)?, wgs84: [row.try_get(first + 1)?, row.try_get(first + 2)?, row.try_get(first + 3)?] })
+        Ok(TrackPoint {
+            t_us: row.try_get(first)?,
+            wgs84: [row.try_get(first + 1)?, row.try_get(first + 2)?, row.try_get(first + 3)?],
+            smoothed: row.try_get::<i64, _>(first + 4)? != 0,
+        })
     }
 
     fn t_us(&self) -> i64 {

@@ -1,5 +1,5 @@
-//! Writes: one [`WriteBatch`] per transaction of multi-row upserts and inserts, plus the deletes of
-//! retention and the per-site progress row.
+//! Writes: one [`WriteBatch`] per transaction of multi-row upserts, inserts and smoothed revisions,
+//! plus the deletes of retention and the per-site progress row.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -18,6 +18,16 @@ pub struct WriteBatch {
     bindings: BTreeMap<(String, String, i64), (String, i64, i64)>,
     positions: BTreeMap<(String, i64), (String, PositionRow)>,
     progress: HashMap<String, i64>,
+    revisions: BTreeMap<(String, i64), Revision>,
+}
+
+/// The smoothed values of one stored position: what a revision changes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Revision {
+    position: [f64; 3],
+    wgs84: [f64; 3],
+    covariance: [f64; 6],
+    velocity: [f64; 3],
 }
 
 impl WriteBatch {
@@ -47,17 +57,17 @@ impl WriteBatch {
                 b.2 = b.2.max(t);
                 sources.push(SourceRow { camera_id: s.camera_id.clone(), camera: s.camera.clone(), track: s.track });
             }
-            let c = &o.covariance;
             let row = PositionRow {
                 object_id: o.id.clone(),
                 t_us: t,
                 position: o.position,
                 wgs84: o.wgs84,
-                covariance: [c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2]],
+                covariance: upper_triangle(&o.covariance),
                 velocity: o.velocity,
                 method: o.method.clone(),
                 predicted: o.predicted,
                 degraded: o.degraded,
+                smoothed: false,
                 sources,
                 map_version: step.map_version,
             };
@@ -66,18 +76,34 @@ impl WriteBatch {
         }
     }
 
-    /// Number of position rows.
+    /// Adds a smoothed revision of a step added before (in this batch or an earlier one). It
+    /// touches no object, binding or progress row: a revision names nothing new.
+    pub fn revise(&mut self, step: &FusedStep) {
+        let t = step.t_micros();
+        for o in &step.objects {
+            let r = Revision { position: o.position, wgs84: o.wgs84, covariance: upper_triangle(&o.covariance), velocity: o.velocity };
+            // The newest revision wins: a step revised at a pause and again once final.
+            self.revisions.insert((o.id.clone(), t), r);
+        }
+    }
+
+    /// Number of position rows, inserted or revised.
     pub fn positions(&self) -> usize {
-        self.positions.len()
+        self.positions.len() + self.revisions.len()
     }
 
     /// True when nothing would be written.
     pub fn is_empty(&self) -> bool {
-        self.progress.is_empty()
+        self.progress.is_empty() && self.revisions.is_empty()
     }
 }
 
-/// Rows per multi-row INSERT. PostgreSQL: 400 positions × 23 columns = 9200 parameters (its limit
+/// xx, xy, xz, yy, yz, zz of a symmetric 3×3 matrix, the stored order.
+fn upper_triangle(c: &[[f64; 3]; 3]) -> [f64; 6] {
+    [c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2]]
+}
+
+/// Rows per multi-row INSERT. PostgreSQL: 400 positions × 24 columns = 9600 parameters (its limit
 /// is 65535). SQLite: 16 rows, because it resolves each `$n` by a linear search of the statement's
 /// parameter names, so the cost of a statement grows with the square of its parameters — measured,
 /// 400-row statements load ~2 k rows/s, 10–20-row ones tens of thousands.
@@ -94,6 +120,14 @@ fn multi_row_sql(head: &str, cols: usize, rows: usize, tail: &str) -> String {
     sql.push_str("INSERT INTO ");
     sql.push_str(head);
     sql.push_str(" VALUES ");
+    push_values(&mut sql, cols, rows);
+    sql.push(' ');
+    sql.push_str(tail);
+    sql
+}
+
+/// `($1,…),(…)`: `rows` rows of `cols` placeholders, numbered from 1.
+fn push_values(sql: &mut String, cols: usize, rows: usize) {
     let mut n = 1;
     for r in 0..rows {
         if r > 0 {
@@ -110,9 +144,6 @@ fn multi_row_sql(head: &str, cols: usize, rows: usize, tail: &str) -> String {
         }
         sql.push(')');
     }
-    sql.push(' ');
-    sql.push_str(tail);
-    sql
 }
 
 const OBJECTS_HEAD: &str = "objects (id, site_id, class, first_us, last_us)";
@@ -126,11 +157,11 @@ const BINDINGS_TAIL: &str = "ON CONFLICT (object_id, camera_id, track) DO UPDATE
     last_us = CASE WHEN excluded.last_us > object_bindings.last_us THEN excluded.last_us ELSE object_bindings.last_us END";
 
 const POSITIONS_HEAD: &str = "positions (object_id, site_id, t_us, x, y, z, lat, lon, h, \
-    cxx, cxy, cxz, cyy, cyz, czz, vx, vy, vz, method, predicted, degraded, sources, map_version)";
-const POSITIONS_COLS: usize = 23;
+    cxx, cxy, cxz, cyy, cyz, czz, vx, vy, vz, method, predicted, degraded, smoothed, sources, map_version)";
+const POSITIONS_COLS: usize = 24;
 const POSITIONS_TAIL: &str = "ON CONFLICT (object_id, t_us) DO NOTHING";
 
-/// Binds one position row's 23 values onto a query.
+/// Binds one position row's 24 values onto a query.
 fn bind_position<'q>(
     mut q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
     site_id: &str,
@@ -141,7 +172,40 @@ fn bind_position<'q>(
         q = q.bind(*v);
     }
     let sources = serde_json::to_string(&p.sources).unwrap_or_else(|_| "[]".into());
-    q.bind(p.method.clone()).bind(p.predicted as i64).bind(p.degraded as i64).bind(sources).bind(p.map_version)
+    q.bind(p.method.clone()).bind(p.predicted as i64).bind(p.degraded as i64).bind(p.smoothed as i64).bind(sources).bind(p.map_version)
+}
+
+/// The revised columns, in the order [`bind_revision`] binds them after (object_id, t_us).
+const REVISION_COLS: [&str; 15] = ["x", "y", "z", "lat", "lon", "h", "cxx", "cxy", "cxz", "cyy", "cyz", "czz", "vx", "vy", "vz"];
+
+/// `UPDATE positions … FROM` a `VALUES` list of `rows` revisions: only rows that exist change (one
+/// statement for SQLite and PostgreSQL; the CTE names the columns, which SQLite's `VALUES` cannot).
+fn revision_sql(rows: usize) -> String {
+    let mut values = String::new();
+    push_values(&mut values, 2 + REVISION_COLS.len(), rows);
+    let set: Vec<String> = REVISION_COLS.iter().map(|c| format!("{c} = v.{c}")).collect();
+    format!(
+        "WITH v (object_id, t_us, {}) AS (VALUES {values}) UPDATE positions SET {}, smoothed = 1 \
+         FROM v WHERE positions.object_id = v.object_id AND positions.t_us = v.t_us",
+        REVISION_COLS.join(", "),
+        set.join(", ")
+    )
+}
+
+/// Applies revisions with multi-row statements inside `conn`'s transaction.
+async fn update_revisions(backend: Backend, conn: &mut sqlx::AnyConnection, rows: &[(&(String, i64), &Revision)]) -> Result<(), sqlx::Error> {
+    let per = rows_per_statement(backend);
+    for chunk in rows.chunks(per) {
+        let mut q = sqlx::query(AssertSqlSafe(revision_sql(chunk.len())));
+        for ((object_id, t_us), r) in chunk {
+            q = q.bind(object_id.clone()).bind(*t_us);
+            for v in r.position.iter().chain(&r.wgs84).chain(&r.covariance).chain(&r.velocity) {
+                q = q.bind(*v);
+            }
+        }
+        q.execute(&mut *conn).await?;
+    }
+    Ok(())
 }
 
 /// Inserts `rows` positions (site id, row) with multi-row statements inside `conn`'s transaction.
@@ -189,6 +253,9 @@ pub async fn write_batch(db: &Db, batch: &WriteBatch) -> Result<(), sqlx::Error>
     }
     let positions: Vec<(&str, &PositionRow)> = batch.positions.values().map(|(s, p)| (s.as_str(), p)).collect();
     insert_positions(db.backend(), &mut tx, &positions).await?;
+    // After the inserts: a revision may revise a step of this very batch.
+    let revisions: Vec<_> = batch.revisions.iter().collect();
+    update_revisions(db.backend(), &mut tx, &revisions).await?;
     for (site, last) in &batch.progress {
         sqlx::query(
             "INSERT INTO object_progress (site_id, last_us) VALUES ($1, $2) ON CONFLICT (site_id) DO UPDATE SET \
@@ -255,6 +322,14 @@ mod tests {
     fn multi_row_sql_numbers_every_placeholder_once() {
         let sql = multi_row_sql("t (a, b)", 2, 3, "ON CONFLICT DO NOTHING");
         assert_eq!(sql, "INSERT INTO t (a, b) VALUES ($1,$2),($3,$4),($5,$6) ON CONFLICT DO NOTHING");
+    }
+
+    #[test]
+    fn revision_sql_numbers_its_values_and_sets_every_revised_column() {
+        let sql = revision_sql(2);
+        assert!(sql.starts_with("WITH v (object_id, t_us, x, y, z, lat, lon, h, cxx, cxy, cxz, cyy, cyz, czz, vx, vy, vz) AS (VALUES ($1,$2,"), "{sql}");
+        assert!(sql.contains("$17),($18,") && sql.contains("$34)) UPDATE positions SET x = v.x,"), "{sql}");
+        assert!(sql.ends_with("vz = v.vz, smoothed = 1 FROM v WHERE positions.object_id = v.object_id AND positions.t_us = v.t_us"), "{sql}");
     }
 }
 
