@@ -99,11 +99,18 @@ async fn start_ingest(
     objects: ObjectStore,
     maps: Arc<crate::map::SiteMaps>,
 ) -> Result<Arc<Ingest>, String> {
-    let (steps_tx, mut steps_rx) = tokio::sync::mpsc::channel::<Arc<crate::twin::FusedStep>>(1024);
+    let (steps_tx, mut steps_rx) = tokio::sync::mpsc::channel::<crate::twin::PipelineOutput>(1024);
     tokio::spawn(async move {
-        while let Some(step) = steps_rx.recv().await {
-            live.publish(step.clone());
-            if let Err(e) = objects.write(step).await {
+        while let Some(output) = steps_rx.recv().await {
+            let stored = match output {
+                crate::twin::PipelineOutput::Live(step) => {
+                    live.publish(step.clone());
+                    objects.write(step).await
+                }
+                // Live clients already had the step; only the history is revised.
+                crate::twin::PipelineOutput::Smoothed(step) => objects.revise(step).await,
+            };
+            if let Err(e) = stored {
                 tracing::error!(error = %e, "fused step not stored; it is fused again from the ingest log at the next start");
             }
         }

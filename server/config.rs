@@ -78,6 +78,10 @@ impl ServerConfig {
             // (0 was turned into `None` by the flag parser: a step per input timestamp.)
             return Err("--fusion-step must be a positive number of seconds up to 10 (or 0 for a step per input timestamp)".into());
         }
+        if p.smoothing_lag.is_some_and(|s| !(s.is_finite() && s > 0.0 && s <= 60.0)) {
+            // Memory grows with the lag: every object's states over it are held.
+            return Err("--smoothing-lag must be a positive number of seconds up to 60 (or 0 to store the filtered positions)".into());
+        }
         if self.background_workers == 0 {
             return Err("at least one background worker is needed".into());
         }

@@ -173,13 +173,17 @@ async fn e2e(backend: Backend) {
     let status = wait_for("pipeline caught up", Duration::from_secs(120), async || {
         tokio::time::sleep(Duration::from_millis(800)).await;
         let (_, st) = app.json(request("GET", &format!("/api/v1/sites/{site}/pipeline"))).await;
-        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15) && st["steps"] == previous["steps"];
+        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15)
+            && st["steps"] == previous["steps"]
+            && st["smoothed_t"] == st["last_t"];
         previous = st.clone();
         quiet.then_some(st)
     })
     .await;
     assert_eq!(status["state"], "running", "{status}");
-    // The store commits in batches shortly after the live fan-out: wait for the newest step.
+    // The store commits in batches shortly after the live fan-out: wait for the newest step (and
+    // the revisions queued behind it).
+    app.state.objects.flush().await.unwrap();
     let t_step = status["last_t"].as_f64().unwrap();
     wait_for("store caught up", Duration::from_secs(30), async || {
         let (_, now) = app.json(request("GET", &format!("/api/v1/sites/{site}/objects?at={t_step}&max_age=0.001"))).await;
@@ -206,6 +210,7 @@ async fn e2e(backend: Backend) {
     }
     assert!(!objects_seen.is_empty());
     let mut steps: BTreeMap<i64, Vec<FusedObject>> = BTreeMap::new();
+    let mut smoothed = std::collections::HashSet::new();
     for (id, class) in &objects_seen {
         let mut cursor: Option<String> = None;
         loop {
@@ -217,6 +222,9 @@ async fn e2e(backend: Backend) {
                 let pos: [f64; 3] = serde_json::from_value(p["position"].clone()).unwrap();
                 let method = p["method"].as_str().unwrap();
                 steps.entry(t_us).or_default().push(FusedObject::at(id.clone(), class.clone(), pos, method));
+                if p["smoothed"] == true {
+                    smoothed.insert((t_us, id.clone()));
+                }
             }
             cursor = tr["next_cursor"].as_str().map(str::to_string);
             if cursor.is_none() {
@@ -226,7 +234,8 @@ async fn e2e(backend: Backend) {
     }
     let stored: Vec<ObjectsLine> = steps.into_iter().map(|(t_us, objects)| ObjectsLine { t: t_us as f64 / 1e6, objects }).collect();
 
-    // What the live client saw is what was stored.
+    // What the live client saw is what was stored, until the store revised it with the positions
+    // smoothed over the frames after it (`--smoothing-lag`): those moved, but not far.
     // The client may still be catching up on a loaded machine: wait (bounded) for the newest step.
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     while std::time::Instant::now() < deadline && seen.lock().unwrap().last().is_none_or(|l| l["seq"] != status["steps"]) {
@@ -247,12 +256,18 @@ async fn e2e(backend: Backend) {
         for o in step["objects"].as_array().unwrap() {
             let stored = line.objects.iter().find(|s| s.id == o["id"].as_str().unwrap()).unwrap_or_else(|| panic!("live object {} not stored at {t_us}", o["id"]));
             let p: [f64; 3] = serde_json::from_value(o["position"].clone()).unwrap();
-            assert!((0..3).all(|i| (p[i] - stored.position[i]).abs() < 1e-6));
+            if smoothed.contains(&(t_us, stored.id.clone())) {
+                let d = (0..3).map(|i| (p[i] - stored.position[i]).powi(2)).sum::<f64>().sqrt();
+                assert!(d < 1.5, "live {p:?} vs smoothed {:?} at {t_us}", stored.position);
+            } else {
+                assert!((0..3).all(|i| (p[i] - stored.position[i]).abs() < 1e-6));
+            }
             assert!(o["wgs84"][0].as_f64().unwrap().abs() > 1.0, "live positions carry WGS84");
             compared += 1;
         }
     }
     assert!(compared > 0);
+    assert_eq!(smoothed.len(), stored.iter().map(|l| l.objects.len()).sum::<usize>(), "the idle pipeline smoothed all the stored history");
 
     // Against the truth, and against the offline pipeline on the same calibrated cameras and map.
     let truth = objects::parse(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap(), "truth.jsonl").unwrap();

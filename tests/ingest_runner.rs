@@ -1,7 +1,8 @@
 //! A site's live pipeline (`ingest::runner`) driven by the synthetic site through an in-memory
 //! source: it must place people as well as the offline `fuse` path does on the same frames, pick up
 //! after a restart from its ingest log without repeating or skipping steps, and survive a camera
-//! that restarts its frame count.
+//! that restarts its frame count. The stored history it revises is the offline smoother's, and the
+//! live steps are those of a runner without smoothing.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -10,7 +11,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use sitetwin::ingest::{IncomingFrame, LiveCamera, LiveMap, RunnerConfig, SiteSource, SiteState, StoredObject, runner};
 use sitetwin::storage::ingest::{LoggedFrame, ReplayCursor};
 use sitetwin::synth::{Scale, SynthConfig, generate};
-use sitetwin::twin::{Changes, FusedStep};
+use sitetwin::twin::{Changes, FusedStep, PipelineOutput};
 use sitetwin_registration::geodesy::Geodetic;
 use sitetwin_registration::io::read_file;
 use sitetwin_tracking::camera::CamerasFile;
@@ -124,23 +125,89 @@ fn logged(camera: &str, f: &FrameDetections, line: &str) -> LoggedFrame {
     }
 }
 
-/// Runs a runner over `frames` (logging each first, as the server does) and returns its steps.
-async fn run(src: Arc<MemorySource>, frames: &[(String, FrameDetections, String)], config: RunnerConfig) -> Vec<Arc<FusedStep>> {
+/// What a runner emitted, in order: its live steps, and the smoothed revisions of them.
+struct Emitted {
+    live: Vec<Arc<FusedStep>>,
+    smoothed: Vec<Arc<FusedStep>>,
+    /// The frame rate the runner settled on.
+    fps: Option<f64>,
+}
+
+/// Runs a runner over `frames` (logging each first, as the server does) in batches of `batch`
+/// frames and returns what it emitted once it has been idle for a while.
+async fn run_all(src: Arc<MemorySource>, frames: &[(String, FrameDetections, String)], config: RunnerConfig, batch: usize) -> Emitted {
     let changes = Changes::default();
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel(1 << 16);
     let handle = runner::spawn("site_test".into(), src.clone(), changes.watch("site_test"), config, out_tx);
-    for chunk in frames.chunks(50) {
+    for chunk in frames.chunks(batch) {
         src.log.lock().unwrap().extend(chunk.iter().map(|(c, f, l)| logged(c, f, l)));
         let batch = chunk.iter().map(|(c, f, _)| IncomingFrame { camera_id: c.clone(), frame: f.clone() }).collect();
         handle.send(batch).await.unwrap();
     }
-    let mut steps = Vec::new();
-    // The runner flushes its re-ordering window once the input pauses.
-    while let Ok(Some(step)) = tokio::time::timeout(std::time::Duration::from_secs(3), out_rx.recv()).await {
-        steps.push(step);
+    let mut out = Emitted { live: Vec::new(), smoothed: Vec::new(), fps: None };
+    // The runner flushes its re-ordering window once the input pauses, and revises the steps its
+    // smoother holds once the input has been quiet for the lag (2 s).
+    while let Ok(Some(step)) = tokio::time::timeout(std::time::Duration::from_secs(4), out_rx.recv()).await {
+        match step {
+            PipelineOutput::Live(s) => out.live.push(s),
+            PipelineOutput::Smoothed(s) => out.smoothed.push(s),
+        }
     }
+    out.fps = handle.status.lock().unwrap().fps;
     drop(handle);
-    steps
+    out
+}
+
+/// Runs a runner over `frames` in batches of 50 and returns its live steps.
+async fn run(src: Arc<MemorySource>, frames: &[(String, FrameDetections, String)], config: RunnerConfig) -> Vec<Arc<FusedStep>> {
+    run_all(src, frames, config, 50).await.live
+}
+
+/// The stored steps once the revisions are applied as the store applies them (a revision changes
+/// only a position stored under its object and time), and how many positions no revision reached.
+fn revised(stored: &[Arc<FusedStep>], revisions: &[Arc<FusedStep>]) -> (Vec<Arc<FusedStep>>, usize) {
+    let mut by_key: HashMap<(String, i64), [[f64; 3]; 3]> = HashMap::new();
+    for r in revisions {
+        for o in &r.objects {
+            by_key.insert((o.id.clone(), r.t_micros()), [o.position, o.wgs84, o.velocity]);
+        }
+    }
+    let mut untouched = 0;
+    let steps = stored
+        .iter()
+        .map(|s| {
+            let mut s = (**s).clone();
+            let t_us = s.t_micros();
+            for o in &mut s.objects {
+                match by_key.get(&(o.id.clone(), t_us)) {
+                    Some([p, g, v]) => (o.position, o.wgs84, o.velocity) = (*p, *g, *v),
+                    None => untouched += 1,
+                }
+            }
+            Arc::new(s)
+        })
+        .collect();
+    (steps, untouched)
+}
+
+/// The frames in time order with their times as the ingest log keeps them (µs), so a frame fused
+/// live and one replayed from the log are the same frame.
+fn as_logged(frames: &[(String, FrameDetections, String)]) -> Vec<(String, FrameDetections, String)> {
+    let mut out: Vec<_> = frames
+        .iter()
+        .map(|(c, f, l)| {
+            let mut f = f.clone();
+            f.t = f.t.map(|t| (t * 1e6).round() / 1e6);
+            (c.clone(), f, l.clone())
+        })
+        .collect();
+    out.sort_by(|a, b| a.1.t.unwrap().total_cmp(&b.1.t.unwrap()));
+    out
+}
+
+/// Each step's time and its objects' positions, in order (ids aside: every run draws its own).
+fn positions(steps: &[Arc<FusedStep>]) -> Vec<(i64, Vec<[f64; 3]>)> {
+    steps.iter().map(|s| (s.t_micros(), s.objects.iter().map(|o| o.position).collect())).collect()
 }
 
 fn as_lines(steps: &[Arc<FusedStep>]) -> Vec<ObjectsLine> {
@@ -295,4 +362,98 @@ async fn a_long_pause_in_the_input_skips_the_ticks_in_between() {
     let first_after = steps.iter().find(|st| st.t >= half_t + 600.0).expect("steps resume after the pause");
     assert!(!first_after.objects.is_empty() || steps.iter().any(|st| st.t > half_t + 601.0 && !st.objects.is_empty()));
     assert!(steps.len() < 300, "{} steps for 20 s of frames and a 5 s fill", steps.len());
+}
+
+/// The runner's own pipeline settings at `fps`, smoothed as offline `fuse` smooths, over `frames`
+/// in order: what the stored history should be once every revision is in.
+fn smoothed_offline(s: &Scenario, frames: &[(String, FrameDetections, String)], fps: f64) -> Vec<(i64, Vec<[f64; 3]>)> {
+    let index: HashMap<&str, usize> = s.cameras.iter().enumerate().map(|(i, c)| (c.id.as_str(), i)).collect();
+    let mut config = RunnerConfig::default().pipeline_config(fps);
+    config.smoothing_lag = RunnerConfig::default().smoothing_lag;
+    let mut p = SitePipeline::new(s.cameras.iter().map(|c| c.setup.clone()).collect(), Some(s.map.clone()), config).unwrap();
+    let mut steps = Vec::new();
+    for (cam, f, _) in frames {
+        steps.extend(p.push(CameraFrame { camera: index[cam.as_str()], frame: f.frame, t: f.t.unwrap(), detections: f.detections.clone(), motion: f.motion }).unwrap());
+    }
+    steps.extend(p.finish().unwrap());
+    steps.iter().map(|st| ((st.t * 1e6).round() as i64, st.objects.iter().map(|o| [o.position.x, o.position.y, o.position.z]).collect())).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_stored_history_is_the_offline_smoothed_one_and_the_live_steps_stay_filtered() {
+    let s = scenario();
+    let frames = as_logged(&s.frames);
+    // One batch: the runner sees no pause before the end, so the runs can be compared bit for bit.
+    let filtered = run_all(source(s), &frames, RunnerConfig { smoothing_lag: None, ..RunnerConfig::default() }, frames.len()).await;
+    assert!(filtered.smoothed.is_empty(), "no revisions without a smoothing lag");
+    let smoothed = run_all(source(s), &frames, RunnerConfig::default(), frames.len()).await;
+    assert_eq!(positions(&smoothed.live), positions(&filtered.live), "the live steps are those of a runner without smoothing");
+
+    let (history, untouched) = revised(&smoothed.live, &smoothed.smoothed);
+    assert_eq!(untouched, 0, "every stored position was revised, the last seconds' too (the idle flush)");
+    assert!(smoothed.smoothed.iter().all(|r| r.t_micros() <= smoothed.live.last().unwrap().t_micros()), "revisions name stored steps only");
+    let want = smoothed_offline(s, &frames, smoothed.fps.unwrap());
+    let got = positions(&history);
+    assert_eq!(got.len(), want.len());
+    for ((t, a), (t_off, b)) in got.iter().zip(&want) {
+        assert_eq!((t, a.len()), (t_off, b.len()));
+        for (p, q) in a.iter().zip(b) {
+            assert!((0..3).all(|i| (p[i] - q[i]).abs() < 1e-9), "at {t}: stored {p:?}, offline smoothed {q:?}");
+        }
+    }
+    let (ate_live, _) = score(&as_lines(&smoothed.live));
+    let (ate, idf1) = score(&as_lines(&history));
+    eprintln!("stored history ATE {ate:.3} m (IDF1 {idf1:.3}); live steps ATE {ate_live:.3} m; {} revisions", smoothed.smoothed.len());
+    assert!(ate < ate_live - 0.005, "smoothed history ATE {ate} vs live {ate_live}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_re_smooths_the_held_steps_as_an_uninterrupted_run_does() {
+    let s = scenario();
+    let frames = as_logged(&s.frames);
+    let cut = frames.len() / 2;
+    let once = run_all(source(s), &frames, RunnerConfig::default(), frames.len()).await;
+    let (once, _) = revised(&once.live, &once.smoothed);
+
+    let src = source(s);
+    let first = run_all(src.clone(), &frames[..cut], RunnerConfig::default(), cut).await;
+    let (stored, _) = revised(&first.live, &first.smoothed);
+    let stored_until = stored.last().unwrap().t_micros();
+    // The server stopped after storing `first` and its revisions (those of the last seconds made
+    // with the frames up to the stop only); a new runner replays the log, then the frames go on.
+    *src.last_stored_us.lock().unwrap() = Some(stored_until);
+    *src.stored.lock().unwrap() = stored.clone();
+    let second = run_all(src.clone(), &frames[cut..], RunnerConfig::default(), frames.len() - cut).await;
+    let all: Vec<Arc<FusedStep>> = first.live.iter().chain(&second.live).cloned().collect();
+    let revisions: Vec<Arc<FusedStep>> = first.smoothed.iter().chain(&second.smoothed).cloned().collect();
+    let (restarted, untouched) = revised(&all, &revisions);
+    assert_eq!(untouched, 0, "every position stored across the restart is smoothed");
+    let lag_us = (RunnerConfig::default().smoothing_lag.unwrap() * 1e6) as i64;
+    let warmup_us = (RunnerConfig::default().warmup * 1e6) as i64;
+    assert!(second.smoothed.iter().any(|r| r.t_micros() <= stored_until), "the steps held at the stop were revised after it");
+    assert!(second.smoothed.iter().all(|r| r.t_micros() > stored_until - warmup_us), "nothing before the warm-up is revised");
+
+    // The steps held at the stop, against the uninterrupted run: each object matched to the
+    // nearest one of its step there (ids differ between runs).
+    let gap = |steps: &[Arc<FusedStep>]| -> (f64, usize) {
+        let (mut sum, mut n) = (0.0, 0);
+        for st in steps.iter().filter(|st| st.t_micros() > stored_until - lag_us && st.t_micros() <= stored_until) {
+            let Some(other) = once.iter().find(|o| o.t_micros() == st.t_micros()) else { continue };
+            for o in &st.objects {
+                let d = other.objects.iter().map(|p| (0..3).map(|i| (p.position[i] - o.position[i]).powi(2)).sum::<f64>().sqrt()).fold(f64::INFINITY, f64::min);
+                if d < 1.0 {
+                    sum += d;
+                    n += 1;
+                }
+            }
+        }
+        (sum / n.max(1) as f64, n)
+    };
+    let (before, n_before) = gap(&stored);
+    let (after, n_after) = gap(&restarted);
+    eprintln!("held steps at the stop: {before:.4} m from the uninterrupted history before the restart ({n_before} positions), {after:.4} m after ({n_after})");
+    assert!(n_after > 0 && after < 0.5 * before, "the restart re-smoothed the held steps with the frames after it: {after} vs {before} m");
+    let (ate, _) = score(&as_lines(&restarted));
+    let (ate_once, _) = score(&as_lines(&once));
+    assert!(ate <= ate_once + 0.01, "history across the restart ATE {ate} vs uninterrupted {ate_once}");
 }

@@ -81,6 +81,9 @@ async fn document_matches_router() {
     }
     // Every operation that answers errors documents the problem schema.
     assert!(doc["components"]["schemas"]["Problem"].is_object());
+    // History positions say whether they were smoothed; the pipeline status counts the revisions.
+    assert_eq!(doc["components"]["schemas"]["PositionJson"]["properties"]["smoothed"]["type"], "boolean", "{}", doc["components"]["schemas"]["PositionJson"]);
+    assert!(doc["components"]["schemas"]["RunnerStatus"]["properties"]["smoothed_steps"].is_object());
     assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
     app.finish().await;
 }

@@ -50,6 +50,11 @@ pub struct ServeArgs {
     /// Fusion step of the live pipeline, seconds (0: a step at each distinct input timestamp).
     #[arg(long, env = "SITETWIN_FUSION_STEP", default_value_t = 0.1)]
     pub fusion_step: f64,
+    /// Stored history is revised with each step's positions smoothed over this many seconds of
+    /// later frames, as `sitetwin fuse --smoothing-lag` does (the live websocket stays filtered and
+    /// immediate; 0: store the filtered positions).
+    #[arg(long, env = "SITETWIN_SMOOTHING_LAG", default_value_t = 2.0)]
+    pub smoothing_lag: f64,
     /// Refine every site's camera poses from the people its cameras saw together this often
     /// (`30m`, `1h`, …; each run uses the newest 10 minutes of logged frames), as
     /// `POST /api/v1/sites/{id}/cameras/refine` does on request. Default `off`.
@@ -162,6 +167,7 @@ impl ServeArgs {
         c.registration_workers = self.registration_workers;
         c.pipeline.reorder_window = self.reorder_window;
         c.pipeline.fusion_step = (self.fusion_step != 0.0).then_some(self.fusion_step);
+        c.pipeline.smoothing_lag = (self.smoothing_lag != 0.0).then_some(self.smoothing_lag);
         c.worker_exe = std::env::current_exe().ok();
         c.detector = self.detector.settings()?;
         c.refine_extrinsics_every = self.refine_extrinsics_every.0;

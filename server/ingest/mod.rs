@@ -20,7 +20,7 @@ use sitetwin_tracking::io::FrameDetections;
 use tokio::sync::mpsc;
 
 use crate::storage::ingest::LoggedFrame;
-use crate::twin::{Changes, FusedStep};
+use crate::twin::{Changes, PipelineOutput};
 pub use log::LogWriter;
 pub use runner::{IncomingFrame, PipelineCamera, RunnerConfig, RunnerHandle, RunnerStatus};
 pub use source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
@@ -49,7 +49,7 @@ pub struct Ingest {
     source: Arc<dyn SiteSource>,
     changes: Arc<Changes>,
     config: RunnerConfig,
-    out: mpsc::Sender<Arc<FusedStep>>,
+    out: mpsc::Sender<PipelineOutput>,
     runners: Mutex<HashMap<String, RunnerHandle>>,
 }
 
@@ -60,13 +60,13 @@ impl std::fmt::Debug for Ingest {
 }
 
 impl Ingest {
-    /// The service; fused steps of every site go to `out`. Call on the runtime.
+    /// The service; fused steps (and their smoothed revisions) of every site go to `out`. Call on the runtime.
     pub fn new(
         log: LogWriter,
         source: Arc<dyn SiteSource>,
         changes: Arc<Changes>,
         config: RunnerConfig,
-        out: mpsc::Sender<Arc<FusedStep>>,
+        out: mpsc::Sender<PipelineOutput>,
     ) -> Ingest {
         Ingest { log, source, changes, config, out, runners: Mutex::new(HashMap::new()) }
     }

@@ -1,5 +1,9 @@
 //! Turning the pipeline's steps into [`FusedStep`]s: server object ids in place of the fusion's
 //! counters, camera ids and names in place of indices, WGS84 beside the site frame.
+//!
+//! A live step gives new objects new ids. A smoothed revision only names objects that already have
+//! one ([`smoothed_step`]): it revises what was stored, so an object the store never saw under an
+//! id (a replay's warm-up, before its objects took their stored ids back) has nothing to revise.
 
 use std::collections::HashMap;
 
@@ -24,6 +28,10 @@ impl ObjectIds {
         let entry = self.ids.entry(fusion_id).or_insert_with(|| (crate::ids::new_id("obj"), t));
         entry.1 = t;
         entry.0.clone()
+    }
+
+    fn known(&self, fusion_id: u64) -> Option<String> {
+        self.ids.get(&fusion_id).map(|(id, _)| id.clone())
     }
 
     /// Gives the objects of `step` the ids of the stored objects they coincide with (same class,
@@ -67,14 +75,28 @@ pub type CameraNames = [(String, String)];
 
 /// Converts one step.
 pub fn fused_step(site_id: &str, frame: &SiteFrame, map_version: Option<i64>, step: &Step, cameras: &CameraNames, ids: &mut ObjectIds) -> FusedStep {
+    let fused = convert(site_id, frame, map_version, step, cameras, |o| Some(ids.get(o, step.t)));
+    ids.sweep(step.t);
+    fused
+}
+
+/// Converts a smoothed step, keeping only the objects that have a server id already; `None` when
+/// none has.
+pub fn smoothed_step(site_id: &str, frame: &SiteFrame, map_version: Option<i64>, step: &Step, cameras: &CameraNames, ids: &ObjectIds) -> Option<FusedStep> {
+    let fused = convert(site_id, frame, map_version, step, cameras, |o| ids.known(o));
+    (!fused.objects.is_empty()).then_some(fused)
+}
+
+fn convert(site_id: &str, frame: &SiteFrame, map_version: Option<i64>, step: &Step, cameras: &CameraNames, mut id: impl FnMut(u64) -> Option<String>) -> FusedStep {
     let objects = step
         .objects
         .iter()
-        .map(|o| {
+        .filter_map(|o| {
+            let id = id(o.id)?;
             let g = frame.to_geodetic(&o.position);
             let c = &o.covariance;
-            FusedPosition {
-                id: ids.get(o.id, step.t),
+            Some(FusedPosition {
+                id,
                 class: o.class.clone(),
                 position: [o.position.x, o.position.y, o.position.z],
                 wgs84: [g.lat, g.lon, g.h],
@@ -88,9 +110,8 @@ pub fn fused_step(site_id: &str, frame: &SiteFrame, map_version: Option<i64>, st
                     .iter()
                     .filter_map(|&(c, track)| cameras.get(c).map(|(id, name)| SourceRef { camera_id: id.clone(), camera: name.clone(), track }))
                     .collect(),
-            }
+            })
         })
         .collect();
-    ids.sweep(step.t);
     FusedStep { site_id: site_id.to_string(), t: step.t, map_version, objects }
 }

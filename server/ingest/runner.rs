@@ -8,10 +8,21 @@
 //! stored step, emitting only steps after it: a crash loses no acknowledged frame, and the trackers
 //! come back warm. Frames that arrive live meanwhile wait in the channel; those the replay already
 //! covered are ignored by their camera's frame counter.
+//!
+//! **Smoothed history.** With a smoothing lag the pipeline also smooths its steps over the frames
+//! after them, as `sitetwin fuse` does, and the runner emits each smoothed step once final as a
+//! revision of the step it already emitted live ([`PipelineOutput::Smoothed`]): the live view keeps
+//! its latency, the stored history gets the better positions. Once the input has been quiet for the
+//! lag (wall clock), the held steps are emitted smoothed with what there is, so the end of a stream
+//! is smoothed too; frames that follow revise them again. (Not at every idle flush: a camera at
+//! 2 fps leaves a gap at every frame, and would have every held step stored again each time.) A
+//! replay re-smooths what its warm-up covers: the steps held when the server stopped are revised
+//! after the replay as they would have been, and the revisions of steps before the newest stored
+//! one carry only the objects that took their stored ids back.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use sitetwin_registration::geodesy::SiteFrame;
@@ -22,10 +33,10 @@ use std::sync::mpsc::{RecvTimeoutError, TrySendError};
 
 use tokio::sync::{mpsc, watch};
 
-use super::output::{ObjectIds, fused_step};
+use super::output::{ObjectIds, fused_step, smoothed_step};
 use super::source::{LiveCamera, LiveMap, SiteSource, SiteState};
 use crate::storage::ingest::ReplayCursor;
-use crate::twin::{FusedStep, Generation};
+use crate::twin::{Generation, PipelineOutput};
 
 /// Settings of every site's pipeline.
 #[derive(Debug, Clone)]
@@ -39,11 +50,14 @@ pub struct RunnerConfig {
     pub default_fps: f64,
     /// Seconds of logged frames replayed before the newest stored step to warm the trackers.
     pub warmup: f64,
+    /// Stored positions are revised with the states smoothed over this many seconds of later
+    /// frames (`None`: stored as filtered live). Default 2 s, as `sitetwin fuse`.
+    pub smoothing_lag: Option<f64>,
 }
 
 impl Default for RunnerConfig {
     fn default() -> Self {
-        RunnerConfig { reorder_window: 0.1, fusion_step: Some(0.1), default_fps: 25.0, warmup: 10.0 }
+        RunnerConfig { reorder_window: 0.1, fusion_step: Some(0.1), default_fps: 25.0, warmup: 10.0, smoothing_lag: Some(2.0) }
     }
 }
 
@@ -92,6 +106,12 @@ pub struct RunnerStatus {
     pub steps: u64,
     /// Time of the newest emitted step, seconds.
     pub last_t: Option<f64>,
+    /// Smoothed revisions of emitted steps sent to the store (`--smoothing-lag`; the last steps
+    /// before a pause in the input are revised twice, at the pause and once final).
+    pub smoothed_steps: u64,
+    /// Time of the newest step whose smoothed revision was sent to the store, seconds: the stored
+    /// history is smoothed up to here (a couple of seconds behind `last_t` while frames come).
+    pub smoothed_t: Option<f64>,
     /// The cameras the running pipeline fuses, each at the revision it uses (empty until it runs,
     /// and in ingest acknowledgements).
     pub cameras: Vec<PipelineCamera>,
@@ -144,7 +164,7 @@ pub fn spawn(
     source: Arc<dyn SiteSource>,
     changes: watch::Receiver<Generation>,
     config: RunnerConfig,
-    out: mpsc::Sender<Arc<FusedStep>>,
+    out: mpsc::Sender<PipelineOutput>,
 ) -> RunnerHandle {
     let (tx, rx) = std::sync::mpsc::sync_channel(256);
     let alive = Arc::new(AtomicBool::new(true));
@@ -164,6 +184,7 @@ pub fn spawn(
         pending: Vec::new(),
         fallback: false,
         status: status.clone(),
+        last_input: Instant::now(),
     };
     let flag = alive.clone();
     let spawned = std::thread::Builder::new().name(format!("pipeline-{site_id}")).spawn(move || {
@@ -208,7 +229,7 @@ struct Runner {
     site_id: String,
     source: Arc<dyn SiteSource>,
     config: RunnerConfig,
-    out: mpsc::Sender<Arc<FusedStep>>,
+    out: mpsc::Sender<PipelineOutput>,
     frame: Option<SiteFrame>,
     pipeline: Option<SitePipeline>,
     slots: Vec<Slot>,
@@ -221,6 +242,8 @@ struct Runner {
     /// it runs it keeps fusing (a camera added without ground clicks only places nothing).
     fallback: bool,
     status: Arc<Mutex<RunnerStatus>>,
+    /// When the last frame came in (live or replayed).
+    last_input: Instant,
 }
 
 enum Stop {
@@ -247,7 +270,7 @@ impl Runner {
                             self.accept(f)?;
                         }
                     }
-                    Err(RecvTimeoutError::Timeout) => self.flush()?,
+                    Err(RecvTimeoutError::Timeout) => self.idle()?,
                     Err(RecvTimeoutError::Disconnected) => return Err(Stop::ServerStopping),
                 }
             }
@@ -348,7 +371,10 @@ impl Runner {
     }
 
     fn build_pipeline(&mut self, fps: f64) -> Option<SitePipeline> {
-        let config = self.config.pipeline_config(fps);
+        let mut config = self.config.pipeline_config(fps);
+        // Live steps as before; the smoothed ones come as revisions (see the module docs).
+        config.smoothing_lag = self.config.smoothing_lag;
+        config.revisions = self.config.smoothing_lag.is_some();
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups
             .iter()
@@ -421,6 +447,7 @@ impl Runner {
 
     /// One frame in: probes the frame rate until it is known, then fuses.
     fn accept(&mut self, f: IncomingFrame) -> Result<(), Stop> {
+        self.last_input = Instant::now();
         if self.pipeline.is_none() && self.map.is_none() && !self.fallback {
             return Ok(()); // logged; fused by the replay once the map exists
         }
@@ -472,6 +499,23 @@ impl Runner {
         self.emit(steps)
     }
 
+    /// No frame for a while: flush, and once the input has been quiet for the smoothing lag, store
+    /// the held steps smoothed with what there is (see the module docs).
+    fn idle(&mut self) -> Result<(), Stop> {
+        self.flush()?;
+        let Some(lag) = self.config.smoothing_lag else { return Ok(()) };
+        if self.last_input.elapsed().as_secs_f64() < lag {
+            return Ok(());
+        }
+        match self.pipeline.as_mut() {
+            Some(p) => {
+                p.revise_held();
+                self.emit(Vec::new())
+            }
+            None => Ok(()),
+        }
+    }
+
     /// A pause in the input: fuse what the re-ordering window holds.
     fn flush(&mut self) -> Result<(), Stop> {
         let Some(p) = self.pipeline.as_mut() else {
@@ -504,12 +548,25 @@ impl Runner {
             }
             let fused = fused_step(&self.site_id, &frame, version, &step, &names, &mut self.ids);
             self.emitted_until_us = Some(t_us);
-            if self.out.blocking_send(Arc::new(fused)).is_err() {
+            if self.out.blocking_send(PipelineOutput::Live(Arc::new(fused))).is_err() {
                 return Err(Stop::ServerStopping);
             }
             let mut s = self.status.lock().unwrap_or_else(|e| e.into_inner());
             s.steps += 1;
             s.last_t = Some(step.t);
+        }
+        // After the live steps, so a revision never reaches the store before the step it revises,
+        // and after a replay's objects took their stored ids back.
+        let revisions = self.pipeline.as_mut().map(SitePipeline::take_revisions).unwrap_or_default();
+        for step in revisions {
+            if let Some(smoothed) = smoothed_step(&self.site_id, &frame, version, &step, &names, &self.ids) {
+                if self.out.blocking_send(PipelineOutput::Smoothed(Arc::new(smoothed))).is_err() {
+                    return Err(Stop::ServerStopping);
+                }
+                self.status.lock().unwrap_or_else(|e| e.into_inner()).smoothed_steps += 1;
+            }
+            let mut s = self.status.lock().unwrap_or_else(|e| e.into_inner());
+            s.smoothed_t = Some(s.smoothed_t.map_or(step.t, |t| t.max(step.t)));
         }
         if let Some(p) = &self.pipeline {
             let stats = p.stats();

@@ -13,4 +13,4 @@ mod changes;
 mod step;
 
 pub use changes::{Changes, Generation};
-pub use step::{FusedPosition, FusedStep, SourceRef};
+pub use step::{FusedPosition, FusedStep, PipelineOutput, SourceRef};

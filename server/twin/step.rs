@@ -1,4 +1,7 @@
-//! One fusion step of one site: every object considered present at time `t`.
+//! One fusion step of one site: every object considered present at time `t`; and the pipeline's
+//! output, which also revises stored steps once they are smoothed ([`PipelineOutput`]).
+
+use std::sync::Arc;
 
 use serde::Serialize;
 
@@ -56,4 +59,15 @@ impl FusedStep {
     pub fn t_micros(&self) -> i64 {
         (self.t * 1e6).round() as i64
     }
+}
+
+/// What a site's pipeline emits, in order.
+#[derive(Debug, Clone)]
+pub enum PipelineOutput {
+    /// A live step, filtered from the frames up to it: to the live clients and the store.
+    Live(Arc<FusedStep>),
+    /// A step already emitted live, its objects smoothed with the frames after it too: revises the
+    /// stored positions of these objects at this time (position, covariance, velocity) and nothing
+    /// else. An object or time that was not stored, or that retention removed, stays absent.
+    Smoothed(Arc<FusedStep>),
 }
