@@ -9,13 +9,11 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::Duration;
 
-use axum::body::Body;
-use axum::http::Request;
-use common::ws::{Client, connect, next_json, serve};
-use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
+use common::ws::{Client, collect, connect, next_json, serve};
+use common::{Backend, TestApp, json_request, post_detections, request, upload_request, wait_for};
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
@@ -132,42 +130,10 @@ async fn e2e(backend: Backend) {
     // A live client, from before the first frame.
     let mut live = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
     assert_eq!(next_json(&mut live).await["type"], "snapshot");
-    let seen: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let collector = tokio::spawn({
-        let seen = seen.clone();
-        async move {
-            // The server pings every 15 s: a slow run outlives that, and a ping is not the end.
-            loop {
-                match tokio::time::timeout(Duration::from_secs(30), live.next()).await {
-                    Ok(Some(Ok(Message::Text(t)))) => seen.lock().unwrap().push(serde_json::from_str(&t).unwrap()),
-                    Ok(Some(Ok(Message::Ping(_) | Message::Pong(_)))) => {}
-                    _ => break,
-                }
-            }
-        }
-    });
+    let (seen, collector) = collect(live);
 
     // Stream the detections in time order, each instant's frames one batch per camera.
-    let text = std::fs::read_to_string(dir.join("detections.jsonl")).unwrap();
-    let mut frames: Vec<Value> = text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect();
-    frames.sort_by(|a, b| a["t"].as_f64().unwrap().total_cmp(&b["t"].as_f64().unwrap()));
-    let mut k = 0;
-    while k < frames.len() {
-        let t = frames[k]["t"].as_f64().unwrap();
-        let mut batches: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        while k < frames.len() && frames[k]["t"].as_f64().unwrap() - t < 0.02 {
-            let mut f = frames[k].clone();
-            f["t"] = json!(f["t"].as_f64().unwrap() + EPOCH);
-            batches.entry(f["camera"].as_str().unwrap().to_string()).or_default().push(f.to_string());
-            k += 1;
-        }
-        for (name, lines) in batches {
-            let req = Request::post(format!("/api/v1/cameras/{}/detections", cameras[&name])).body(Body::from(lines.join("\n"))).unwrap();
-            let (s, ack) = app.json(req).await;
-            assert_eq!(s, 200, "{ack}");
-        }
-    }
-    let t_last = frames.last().unwrap()["t"].as_f64().unwrap() + EPOCH;
+    let (frames, t_last) = post_detections(&app, &dir.join("detections.jsonl"), &cameras, EPOCH).await;
     // Caught up and quiet: the last frame fused and no step emitted for a while (the idle flush done).
     let mut previous = Value::Null;
     let status = wait_for("pipeline caught up", Duration::from_secs(120), async || {
@@ -191,8 +157,8 @@ async fn e2e(backend: Backend) {
     })
     .await;
     // Frames go in time order; a pause on a loaded machine may flush the re-ordering window early.
-    assert!(status["late_frames"].as_u64().unwrap() <= frames.len() as u64 / 100, "{status}");
-    assert!(status["frames"].as_u64().unwrap() >= frames.len() as u64 - 2, "every frame fused once: {status}");
+    assert!(status["late_frames"].as_u64().unwrap() <= frames as u64 / 100, "{status}");
+    assert!(status["frames"].as_u64().unwrap() >= frames as u64 - 2, "every frame fused once: {status}");
 
     // History: every object's trajectory, page by page, back into fusion steps.
     let range = format!("from={}&to={}", EPOCH - 10.0, t_last + 10.0);

@@ -8,19 +8,15 @@ mod common;
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::Duration;
 
-use axum::body::Body;
-use axum::http::Request;
-use common::ws::{connect, next_json, serve};
-use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
-use futures_util::StreamExt;
+use common::ws::{collect, connect, next_json, serve};
+use common::{Backend, TestApp, json_request, post_detections, request, upload_request, wait_for};
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin_tracking::io::objects::{self, FusedObject, ObjectsLine};
 use sitetwin_tracking::metrics3d::{Eval3dConfig, evaluate};
-use tokio_tungstenite::tungstenite::Message;
 
 /// The synthetic clock starts at 0; live cameras send seconds since the Unix epoch.
 const EPOCH: f64 = 1_765_000_000.0;
@@ -76,41 +72,8 @@ async fn smoothed_history(backend: Backend) {
     // A live client from before the first frame.
     let mut live = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
     assert_eq!(next_json(&mut live).await["type"], "snapshot");
-    let seen: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let collector = tokio::spawn({
-        let seen = seen.clone();
-        async move {
-            loop {
-                match tokio::time::timeout(Duration::from_secs(30), live.next()).await {
-                    Ok(Some(Ok(Message::Text(t)))) => seen.lock().unwrap().push(serde_json::from_str(&t).unwrap()),
-                    Ok(Some(Ok(Message::Ping(_) | Message::Pong(_)))) => {}
-                    _ => break,
-                }
-            }
-        }
-    });
-
-    // The detections in time order, each instant's frames one batch per camera.
-    let text = std::fs::read_to_string(dir.join("detections.jsonl")).unwrap();
-    let mut frames: Vec<Value> = text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect();
-    frames.sort_by(|a, b| a["t"].as_f64().unwrap().total_cmp(&b["t"].as_f64().unwrap()));
-    let mut k = 0;
-    while k < frames.len() {
-        let t = frames[k]["t"].as_f64().unwrap();
-        let mut batches: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        while k < frames.len() && frames[k]["t"].as_f64().unwrap() - t < 0.02 {
-            let mut f = frames[k].clone();
-            f["t"] = json!(f["t"].as_f64().unwrap() + EPOCH);
-            batches.entry(f["camera"].as_str().unwrap().to_string()).or_default().push(f.to_string());
-            k += 1;
-        }
-        for (name, lines) in batches {
-            let req = Request::post(format!("/api/v1/cameras/{}/detections", cameras[&name])).body(Body::from(lines.join("\n"))).unwrap();
-            let (s, ack) = app.json(req).await;
-            assert_eq!(s, 200, "{ack}");
-        }
-    }
-    let t_last = frames.last().unwrap()["t"].as_f64().unwrap() + EPOCH;
+    let (seen, collector) = collect(live);
+    let (_, t_last) = post_detections(&app, &dir.join("detections.jsonl"), &cameras, EPOCH).await;
     // Caught up and idle: the last frame fused, and neither steps nor revisions coming any more.
     let mut previous = Value::Null;
     let status = wait_for("pipeline idle", Duration::from_secs(120), async || {

@@ -216,6 +216,32 @@ pub fn shared_data() -> Option<PathBuf> {
     }
 }
 
+/// Posts a detections file (DESIGN.md lines) in time order, each instant's frames (within 20 ms) one
+/// batch per camera, `t` shifted by `epoch`; `cameras` maps a camera's name to its server id.
+/// Returns how many frames went and the newest time sent.
+pub async fn post_detections(app: &TestApp, detections: &Path, cameras: &std::collections::BTreeMap<String, String>, epoch: f64) -> (usize, f64) {
+    let text = std::fs::read_to_string(detections).unwrap();
+    let mut frames: Vec<serde_json::Value> = text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect();
+    frames.sort_by(|a, b| a["t"].as_f64().unwrap().total_cmp(&b["t"].as_f64().unwrap()));
+    let mut k = 0;
+    while k < frames.len() {
+        let t = frames[k]["t"].as_f64().unwrap();
+        let mut batches: std::collections::BTreeMap<String, Vec<String>> = std::collections::BTreeMap::new();
+        while k < frames.len() && frames[k]["t"].as_f64().unwrap() - t < 0.02 {
+            let mut f = frames[k].clone();
+            f["t"] = serde_json::json!(f["t"].as_f64().unwrap() + epoch);
+            batches.entry(f["camera"].as_str().unwrap().to_string()).or_default().push(f.to_string());
+            k += 1;
+        }
+        for (name, lines) in batches {
+            let req = Request::post(format!("/api/v1/cameras/{}/detections", cameras[&name])).body(Body::from(lines.join("\n"))).unwrap();
+            let (s, ack) = app.json(req).await;
+            assert_eq!(s, 200, "{ack}");
+        }
+    }
+    (frames.len(), frames.last().map_or(epoch, |f| f["t"].as_f64().unwrap() + epoch))
+}
+
 /// Polls `probe` every 200 ms until it gives a value; fails the test naming `what` after `patience`.
 pub async fn wait_for<T>(what: &str, patience: std::time::Duration, mut probe: impl AsyncFnMut() -> Option<T>) -> T {
     let started = std::time::Instant::now();

@@ -68,3 +68,22 @@ pub async fn close_code(ws: &mut Client) -> u16 {
         }
     }
 }
+
+/// Reads `ws` in the background, keeping every text message as JSON, until it closes or stays
+/// silent for 30 s (the server pings every 15 s: a slow run outlives that, and a ping is not the end).
+pub fn collect(mut ws: Client) -> (std::sync::Arc<std::sync::Mutex<Vec<Value>>>, tokio::task::JoinHandle<()>) {
+    let seen: std::sync::Arc<std::sync::Mutex<Vec<Value>>> = Default::default();
+    let task = tokio::spawn({
+        let seen = seen.clone();
+        async move {
+            loop {
+                match tokio::time::timeout(Duration::from_secs(30), ws.next()).await {
+                    Ok(Some(Ok(Message::Text(t)))) => seen.lock().unwrap().push(serde_json::from_str(&t).unwrap()),
+                    Ok(Some(Ok(Message::Ping(_) | Message::Pong(_)))) => {}
+                    _ => break,
+                }
+            }
+        }
+    });
+    (seen, task)
+}
