@@ -55,6 +55,10 @@ pub struct Args {
     /// The pipeline's fixed fusion step, seconds (server default when absent).
     #[arg(long)]
     fusion_step: Option<f64>,
+    /// The pipeline's smoothing lag for the stored history, seconds (0: off; server default when
+    /// absent), to see what smoothing costs the live path.
+    #[arg(long)]
+    smoothing_lag: Option<f64>,
 }
 
 /// The target: p99 of ingest → live latency, milliseconds.
@@ -81,6 +85,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     }
     if let Some(s) = args.fusion_step {
         config.pipeline.fusion_step = Some(s);
+    }
+    if let Some(lag) = args.smoothing_lag {
+        config.pipeline.smoothing_lag = (lag != 0.0).then_some(lag);
     }
     config.validate().map_err(CliError::BadInput)?;
     let result = runtime()?.block_on(async {
@@ -123,7 +130,7 @@ async fn bench(config: ServerConfig, args: &Args, scenario: PathBuf) -> Result<(
     let at = Schedule { start, measure_from: start + Duration::from_secs_f64(args.warmup), stop_at: start + Duration::from_secs_f64(args.warmup + args.seconds) };
     let sent = Arc::new(Sent::default());
     println!(
-        "bench-live: {:?}, {} cameras × {} fps × {} people, {} live clients, {} s measured after {} s warm-up (reorder window {} s, fusion step {:?} s)",
+        "bench-live: {:?}, {} cameras × {} fps × {} people, {} live clients, {} s measured after {} s warm-up (reorder window {} s, fusion step {:?} s, smoothing lag {:?} s)",
         state.db.backend(),
         args.cameras,
         args.fps,
@@ -132,7 +139,8 @@ async fn bench(config: ServerConfig, args: &Args, scenario: PathBuf) -> Result<(
         args.seconds,
         args.warmup,
         pipeline.reorder_window,
-        pipeline.fusion_step
+        pipeline.fusion_step,
+        pipeline.smoothing_lag
     );
     let viewers: Vec<_> = (0..args.clients).map(|_| tokio::spawn(clients::viewer(addr, site_id.clone(), sent.clone(), at))).collect();
     let period = 1.0 / args.fps;
