@@ -50,9 +50,11 @@ async fn smoothed_history(backend: Backend) {
     let addr = serve(&app).await;
     // The site, a map from the UAV cloud (placed by its CRS) and the calibrated cameras.
     let o = sitetwin::synth::frames::ORIGIN;
-    let (_, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "history", "origin": {"lat": o.lat, "lon": o.lon, "h": o.h}}))).await;
+    let (_, site) =
+        app.json(json_request("POST", "/api/v1/sites", json!({"name": "history", "origin": {"lat": o.lat, "lon": o.lon, "h": o.h}}))).await;
     let site = site["id"].as_str().unwrap().to_string();
-    let (s, c) = app.json(upload_request(&format!("/api/v1/sites/{site}/clouds?kind=uav&name=uav"), std::fs::read(dir.join("uav_utm.laz")).unwrap())).await;
+    let (s, c) =
+        app.json(upload_request(&format!("/api/v1/sites/{site}/clouds?kind=uav&name=uav"), std::fs::read(dir.join("uav_utm.laz")).unwrap())).await;
     assert_eq!(s, 201, "{c}");
     let (s, b) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/map"), json!({}))).await;
     assert_eq!(s, 202, "{b}");
@@ -79,9 +81,7 @@ async fn smoothed_history(backend: Backend) {
     let status = wait_for("pipeline idle", Duration::from_secs(120), async || {
         tokio::time::sleep(Duration::from_millis(800)).await;
         let st = get(&app, &format!("/api/v1/sites/{site}/pipeline")).await;
-        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15)
-            && st["steps"] == previous["steps"]
-            && st["smoothed_t"] == st["last_t"];
+        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15) && st["steps"] == previous["steps"] && st["smoothed_t"] == st["last_t"];
         previous = st.clone();
         quiet.then_some(st)
     })
@@ -92,8 +92,12 @@ async fn smoothed_history(backend: Backend) {
     // The stored history, every point of every object.
     let range = format!("from={}&to={}", EPOCH - 10.0, t_last + 10.0);
     let list = get(&app, &format!("/api/v1/sites/{site}/objects?{range}&limit=1000")).await;
-    let objects_seen: Vec<(String, String)> =
-        list["objects"].as_array().unwrap().iter().map(|o| (o["id"].as_str().unwrap().to_string(), o["class"].as_str().unwrap().to_string())).collect();
+    let objects_seen: Vec<(String, String)> = list["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| (o["id"].as_str().unwrap().to_string(), o["class"].as_str().unwrap().to_string()))
+        .collect();
     assert!(!objects_seen.is_empty());
     let mut stored: BTreeMap<i64, Vec<FusedObject>> = BTreeMap::new();
     let mut points = 0;
@@ -159,7 +163,11 @@ async fn smoothed_history(backend: Backend) {
         }
     }
     let mean_moved = moved.iter().sum::<f64>() / moved.len().max(1) as f64;
-    assert!(moved.len() > 50 && mean_moved > 0.005 && mean_moved < 0.5, "{} live positions stored, moved {mean_moved} m on average by smoothing", moved.len());
+    assert!(
+        moved.len() > 50 && mean_moved > 0.005 && mean_moved < 0.5,
+        "{} live positions stored, moved {mean_moved} m on average by smoothing",
+        moved.len()
+    );
     let (ate_stored, ate_live) = (ate(&truth, &stored_lines), ate(&truth, &live_lines));
     eprintln!(
         "{backend:?}: {points} stored positions, all smoothed; on the {} steps seen live: stored ATE {ate_stored:.3} m, live ATE {ate_live:.3} m; smoothing moved them {mean_moved:.3} m on average",

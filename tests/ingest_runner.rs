@@ -431,7 +431,7 @@ async fn a_restart_re_smooths_the_held_steps_as_an_uninterrupted_run_does() {
     let lag_us = (RunnerConfig::default().smoothing_lag.unwrap() * 1e6) as i64;
     let warmup_us = (RunnerConfig::default().warmup * 1e6) as i64;
     assert!(second.smoothed.iter().any(|r| r.t_micros() <= stored_until), "the steps held at the stop were revised after it");
-    assert!(second.smoothed.iter().all(|r| r.t_micros() > stored_until - warmup_us), "nothing before the warm-up is revised");
+    assert!(warmup_us > 2 * lag_us && second.smoothed.iter().all(|r| r.t_micros() > stored_until - 2 * lag_us), "only the steps that may have been held at the stop are revised again");
 
     // The steps held at the stop, against the uninterrupted run: each object matched to the
     // nearest one of its step there (ids differ between runs).

@@ -10,6 +10,7 @@ pub mod lines;
 pub mod log;
 pub mod output;
 pub mod runner;
+pub mod smoothing;
 pub mod source;
 pub mod store_source;
 

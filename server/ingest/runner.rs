@@ -9,16 +9,17 @@
 //! come back warm. Frames that arrive live meanwhile wait in the channel; those the replay already
 //! covered are ignored by their camera's frame counter.
 //!
-//! **Smoothed history.** With a smoothing lag the pipeline also smooths its steps over the frames
-//! after them, as `sitetwin fuse` does, and the runner emits each smoothed step once final as a
-//! revision of the step it already emitted live ([`PipelineOutput::Smoothed`]): the live view keeps
-//! its latency, the stored history gets the better positions. Once the input has been quiet for the
+//! **Smoothed history.** With a smoothing lag the steps are also smoothed over the frames after
+//! them, as `sitetwin fuse` does, on a thread of their own ([`super::smoothing`]), and the runner
+//! emits each smoothed step once final as a revision of the step it already emitted live
+//! ([`PipelineOutput::Smoothed`]): the live view keeps its latency, the stored history gets the
+//! better positions. Once the input has been quiet for the
 //! lag (wall clock), the held steps are emitted smoothed with what there is, so the end of a stream
 //! is smoothed too; frames that follow revise them again. (Not at every idle flush: a camera at
 //! 2 fps leaves a gap at every frame, and would have every held step stored again each time.) A
-//! replay re-smooths what its warm-up covers: the steps held when the server stopped are revised
-//! after the replay as they would have been, and the revisions of steps before the newest stored
-//! one carry only the objects that took their stored ids back.
+//! replay re-smooths the steps that may have been held when the server stopped (two lags before
+//! the newest stored step), with the states of the whole warm-up before them, and revises only
+//! the objects that took their stored ids back; the older ones were final before the stop.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -34,6 +35,7 @@ use std::sync::mpsc::{RecvTimeoutError, TrySendError};
 use tokio::sync::{mpsc, watch};
 
 use super::output::{ObjectIds, fused_step, smoothed_step};
+use super::smoothing::Smoothing;
 use super::source::{LiveCamera, LiveMap, SiteSource, SiteState};
 use crate::storage::ingest::ReplayCursor;
 use crate::twin::{Generation, PipelineOutput};
@@ -185,6 +187,8 @@ pub fn spawn(
         fallback: false,
         status: status.clone(),
         last_input: Instant::now(),
+        smoothing: None,
+        smooth_after_us: None,
     };
     let flag = alive.clone();
     let spawned = std::thread::Builder::new().name(format!("pipeline-{site_id}")).spawn(move || {
@@ -244,6 +248,10 @@ struct Runner {
     status: Arc<Mutex<RunnerStatus>>,
     /// When the last frame came in (live or replayed).
     last_input: Instant,
+    /// The history's smoother, with a smoothing lag and once the pipeline runs.
+    smoothing: Option<Smoothing>,
+    /// Steps up to here (µs) are not smoothed again: a replay's steps that were final before the stop.
+    smooth_after_us: Option<i64>,
 }
 
 enum Stop {
@@ -374,7 +382,8 @@ impl Runner {
         let mut config = self.config.pipeline_config(fps);
         // Live steps as before; the smoothed ones come as revisions (see the module docs).
         config.smoothing_lag = self.config.smoothing_lag;
-        config.revisions = self.config.smoothing_lag.is_some();
+        config.external_smoother = self.config.smoothing_lag.is_some();
+        self.smoothing = self.config.smoothing_lag.and_then(|lag| Smoothing::start(&self.site_id, lag));
         let setups = self.source.cameras(&self.site_id).ok()?;
         self.slots = setups
             .iter()
@@ -403,6 +412,7 @@ impl Runner {
             }
         };
         self.emitted_until_us = last;
+        self.smooth_after_us = last.zip(self.config.smoothing_lag).map(|(l, lag)| l - (2.0 * lag * 1e6) as i64);
         let from = last.map_or(i64::MIN, |l| l - (self.config.warmup * 1e6) as i64);
         self.publish_status("replaying", None);
         let mut cursor: Option<ReplayCursor> = None;
@@ -507,9 +517,10 @@ impl Runner {
         if self.last_input.elapsed().as_secs_f64() < lag {
             return Ok(());
         }
-        match self.pipeline.as_mut() {
-            Some(p) => {
-                p.revise_held();
+        match &self.smoothing {
+            Some(s) => {
+                s.held();
+                // Taken at the next look (the next idle tick at the latest).
                 self.emit(Vec::new())
             }
             None => Ok(()),
@@ -557,7 +568,14 @@ impl Runner {
         }
         // After the live steps, so a revision never reaches the store before the step it revises,
         // and after a replay's objects took their stored ids back.
-        let revisions = self.pipeline.as_mut().map(SitePipeline::take_revisions).unwrap_or_default();
+        if let (Some(p), Some(s)) = (self.pipeline.as_mut(), &self.smoothing) {
+            let mut input = p.take_smoother_input();
+            if let Some(after) = self.smooth_after_us {
+                input.steps.retain(|s| (s.t * 1e6).round() as i64 > after);
+            }
+            s.push(input);
+        }
+        let revisions = self.smoothing.as_ref().map(Smoothing::ready).unwrap_or_default();
         for step in revisions {
             if let Some(smoothed) = smoothed_step(&self.site_id, &frame, version, &step, &names, &self.ids) {
                 if self.out.blocking_send(PipelineOutput::Smoothed(Arc::new(smoothed))).is_err() {

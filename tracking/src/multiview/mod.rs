@@ -8,10 +8,11 @@
 //!
 //! Offline, [`PipelineConfig::smoothing_lag`] holds each step and gives it smoothed. Live, the
 //! server needs both: the filtered step at once (its websocket) and the smoothed one once final
-//! (its stored history). [`PipelineConfig::revisions`] keeps `push`/`finish` giving the live steps
-//! and queues the smoothed ones for [`SitePipeline::take_revisions`]: the same smoother over the
-//! same records, so they are exactly what `sitetwin fuse` would give. A stream that stops leaves
-//! its last seconds held: [`SitePipeline::revise_held`] smooths them with what there is.
+//! (its stored history). [`PipelineConfig::external_smoother`] keeps `push`/`finish` giving the
+//! live steps and hands the smoother's input out ([`SitePipeline::take_smoother_input`]) for a
+//! [`smoothing::StepSmoother`] run elsewhere: fed the same records and steps, it gives exactly what
+//! `sitetwin fuse` would. Elsewhere, because its backward pass is a burst of work every half lag
+//! that would hold up the live steps behind it.
 
 pub mod frame_rate;
 pub mod refine;
@@ -24,6 +25,7 @@ use crate::backproject::{backproject, BackprojectConfig, FootObservation, Ground
 use crate::camera::Camera;
 use crate::detection::Detection;
 use crate::error::{Result, TrackingError};
+use crate::fusion::smoother::FilterRecord;
 use crate::fusion::sync::ReorderBuffer;
 use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation, LOW_FRAME_RATE};
 use crate::gmc::Affine2;
@@ -87,6 +89,15 @@ pub struct Step {
     pub t: f64,
     /// The objects.
     pub objects: Vec<ObjectEstimate>,
+}
+
+/// What a [`smoothing::StepSmoother`] outside the pipeline takes ([`PipelineConfig::external_smoother`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SmootherInput {
+    /// The fusion's recorded filter states, in order.
+    pub records: Vec<FilterRecord>,
+    /// The live steps, in order.
+    pub steps: Vec<Step>,
 }
 
 /// Counters for reports.
@@ -165,8 +176,8 @@ pub struct SitePipeline {
     fps: f64,
     feet: Option<Vec<FootRecord>>,
     smoother: Option<smoothing::StepSmoother>,
-    /// With [`PipelineConfig::revisions`]: the smoothed steps not taken yet.
-    revisions: Option<Vec<Step>>,
+    /// With [`PipelineConfig::external_smoother`]: what the smoother has not taken yet.
+    smoother_input: Option<SmootherInput>,
 }
 
 /// Everything a pipeline needs besides its cameras.
@@ -196,10 +207,9 @@ pub struct PipelineConfig {
     /// step as soon as it is complete, from the frames up to it.
     pub smoothing_lag: Option<f64>,
     /// With `smoothing_lag`: [`SitePipeline::push`] and [`SitePipeline::finish`] return the live
-    /// steps, as without it, and the smoothed steps wait for [`SitePipeline::take_revisions`] once
-    /// final. [`SitePipeline::revise_held`] (a live stream that stopped) queues the steps still
-    /// held too, smoothed with what there is. Off by default.
-    pub revisions: bool,
+    /// steps, as without it, and the smoother's input waits for [`SitePipeline::take_smoother_input`]
+    /// (a live server smooths its stored history on another thread). Off by default.
+    pub external_smoother: bool,
     /// Also fuse the boxes of camera tracks the tracker has not confirmed yet (a track's first box,
     /// and every box of a track it could not link to the next frame). Default in
     /// [`PipelineConfig::new`]: on below [`LOW_FRAME_RATE`] fps. There people move about a box width
@@ -224,7 +234,7 @@ impl PipelineConfig {
             in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
             smoothing_lag: None,
-            revisions: false,
+            external_smoother: false,
             fuse_unconfirmed: fps < LOW_FRAME_RATE,
         }
     }
@@ -250,8 +260,8 @@ impl SitePipeline {
         {
             return Err(TrackingError::Input(format!("smoothing lag {lag} must be a positive number of seconds")));
         }
-        if config.revisions && config.smoothing_lag.is_none() {
-            return Err(TrackingError::Input("revisions are the smoothed steps: they need a smoothing lag".into()));
+        if config.external_smoother && config.smoothing_lag.is_none() {
+            return Err(TrackingError::Input("an external smoother needs a smoothing lag: it smooths over that lag".into()));
         }
         match config.method {
             Method::Raymarch if map.is_none() => {
@@ -296,8 +306,8 @@ impl SitePipeline {
             tracker: config.tracker,
             fps: config.fps,
             feet: None,
-            smoother: config.smoothing_lag.map(smoothing::StepSmoother::new),
-            revisions: config.revisions.then(Vec::new),
+            smoother: config.smoothing_lag.filter(|_| !config.external_smoother).map(smoothing::StepSmoother::new),
+            smoother_input: config.external_smoother.then(SmootherInput::default),
         })
     }
 
@@ -416,38 +426,24 @@ impl SitePipeline {
         Ok(self.smooth(steps, false))
     }
 
-    /// With [`PipelineConfig::revisions`], the smoothed steps queued since the last call, in time
-    /// order (a step comes again when [`SitePipeline::revise_held`] gave it before it was final);
-    /// otherwise none.
-    pub fn take_revisions(&mut self) -> Vec<Step> {
-        self.revisions.as_mut().map(std::mem::take).unwrap_or_default()
-    }
-
-    /// With [`PipelineConfig::revisions`]: queues the steps the smoother still holds, smoothed with
-    /// the frames so far, as the end of the input would give them, and keeps holding them: a live
-    /// stream that stopped gets its last seconds smoothed, and if it resumes they are queued again
-    /// once final. Queues nothing when nothing came in since the last call. Call it after
-    /// [`SitePipeline::finish`], which releases the frames held for re-ordering.
-    pub fn revise_held(&mut self) {
-        if let (Some(smoother), Some(queue)) = (&mut self.smoother, &mut self.revisions) {
-            queue.extend(smoother.push(self.fusion.take_records(), Vec::new()));
-            queue.extend(smoother.provisional());
-        }
+    /// With [`PipelineConfig::external_smoother`], the records and live steps since the last call,
+    /// for [`smoothing::StepSmoother::push`]; otherwise empty.
+    pub fn take_smoother_input(&mut self) -> SmootherInput {
+        self.smoother_input.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
     /// Passes new steps through the smoother: the smoothed steps that are final (all of them at
-    /// `end`), or the steps themselves while the final smoothed ones are queued as revisions.
+    /// `end`); or, for an external smoother, the steps themselves while they and the new records
+    /// wait for it.
     fn smooth(&mut self, steps: Vec<Step>, end: bool) -> Vec<Step> {
+        if let Some(input) = &mut self.smoother_input {
+            input.records.extend(self.fusion.take_records());
+            input.steps.extend(steps.iter().cloned());
+            return steps;
+        }
         let Some(smoother) = &mut self.smoother else { return steps };
         let records = self.fusion.take_records();
-        match &mut self.revisions {
-            Some(queue) => {
-                queue.extend(smoother.push(records, steps.clone()));
-                steps
-            }
-            None if end => smoother.finish(records, steps),
-            None => smoother.push(records, steps),
-        }
+        if end { smoother.finish(records, steps) } else { smoother.push(records, steps) }
     }
 
     /// End of input, or a pause in it (a live site whose cameras went quiet): releases and processes
@@ -617,8 +613,9 @@ mod tests {
 
     /// One person walking across the camera of [`observations_of_unlinkable_boxes`] at 10 fps, its
     /// box jittered by a few pixels, through a pipeline set by `tune`; `pause_at`: frames after
-    /// which the input pauses (a live server's idle flush). Returns the steps `push`/`finish` gave
-    /// and the revisions taken after each call.
+    /// which the input pauses (a live server's idle flush, then the held steps smoothed with what
+    /// there is). Returns the steps `push`/`finish` gave and, with an external smoother, what a
+    /// [`smoothing::StepSmoother`] fed after each call gave.
     fn walk(tune: impl Fn(&mut PipelineConfig), pause_at: &[u64]) -> (Vec<Step>, Vec<Step>) {
         let intrinsics = Intrinsics { fx: 500.0, fy: 500.0, cx: 319.5, cy: 179.5, distortion: Distortion::default() };
         let extrinsics = Extrinsics::look_at(&Point3::new(0.0, -20.0, 8.0), &Point3::new(0.0, 0.0, 0.0)).unwrap();
@@ -627,34 +624,43 @@ mod tests {
         let map = Arc::new(SurfaceMap::build(&points, Default::default()).unwrap());
         let mut config = PipelineConfig::new(Method::Raymarch, 10.0);
         tune(&mut config);
+        let config_lag = config.smoothing_lag.filter(|_| config.external_smoother);
         let mut pipeline = SitePipeline::new(vec![setup], Some(map), config).unwrap();
         let (mut steps, mut revisions) = (Vec::new(), Vec::new());
+        let mut smoother = config_lag.map(smoothing::StepSmoother::new);
+        let mut feed = |pipeline: &mut SitePipeline, revisions: &mut Vec<Step>, pause: bool| {
+            let Some(smoother) = smoother.as_mut() else { return };
+            let input = pipeline.take_smoother_input();
+            revisions.extend(smoother.push(input.records, input.steps));
+            if pause {
+                revisions.extend(smoother.provisional());
+            }
+        };
         for k in 0..80u64 {
             let jitter = [3.0, -2.0, -4.0, 1.0, 4.0, -1.0][k as usize % 6];
             let mut det = Detection::new(BBox::from_tlwh(200.0 + 3.0 * k as f64 + jitter, 148.0 - jitter, 16.0, 42.0), 1.0);
             det.class = Some("person".into());
             steps.extend(pipeline.push(CameraFrame { camera: 0, frame: k, t: k as f64 / 10.0, detections: vec![det], motion: None }).unwrap());
-            if pause_at.contains(&k) {
+            let pause = pause_at.contains(&k);
+            if pause {
                 steps.extend(pipeline.finish().unwrap());
-                pipeline.revise_held();
             }
-            revisions.extend(pipeline.take_revisions());
+            feed(&mut pipeline, &mut revisions, pause);
         }
         steps.extend(pipeline.finish().unwrap());
-        pipeline.revise_held();
-        revisions.extend(pipeline.take_revisions());
+        feed(&mut pipeline, &mut revisions, true);
         (steps, revisions)
     }
 
     #[test]
-    fn revisions_leave_the_live_steps_alone_and_are_the_offline_smoothed_steps() {
+    fn an_external_smoother_leaves_the_live_steps_alone_and_gives_the_offline_smoothed_steps() {
         let (live, none) = walk(|_| {}, &[]);
-        assert!(none.is_empty(), "no revisions unless asked for");
+        assert!(none.is_empty(), "no smoother input unless asked for");
         assert!(live.iter().filter(|s| !s.objects.is_empty()).count() > 50, "the walker is fused: {} steps, {} with objects", live.len(), live.iter().filter(|s| !s.objects.is_empty()).count());
         let (offline, _) = walk(|c| c.smoothing_lag = Some(1.0), &[]);
         let revised = |c: &mut PipelineConfig| {
             c.smoothing_lag = Some(1.0);
-            c.revisions = true;
+            c.external_smoother = true;
         };
         let (same_live, revisions) = walk(revised, &[]);
         assert_eq!(same_live, live, "the live steps are those of a pipeline without revisions");

@@ -171,7 +171,7 @@ mod tests {
         let (mut live, mut offline) = (StepSmoother::new(1.0), StepSmoother::new(1.0));
         let mut f = CvFilter::new(0.0, &Point3::origin(), &r, 1.5);
         let (mut released, mut offline_out) = (Vec::new(), Vec::new());
-        let mut feed = |k: usize, f: &mut CvFilter, live: &mut StepSmoother, offline: &mut StepSmoother| {
+        let feed = |k: usize, f: &mut CvFilter, live: &mut StepSmoother, offline: &mut StepSmoother| {
             let t = k as f64 * 0.04;
             *f = f.predicted_by(t, &process);
             f.update(&Point3::new(t + if k % 2 == 0 { 0.4 } else { -0.4 }, 0.0, 0.0), &r);
