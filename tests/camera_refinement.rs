@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use axum::body::Body;
 use axum::http::Request;
-use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
+use common::{Backend, TestApp, json_request, request, wait_for};
 use nalgebra::{Rotation3, Vector3};
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
@@ -104,18 +104,7 @@ fn detections() -> Vec<Value> {
 /// [`PERTURBED`]: (site id, camera ids by name, true poses by name).
 async fn site_with_cameras(app: &TestApp) -> (String, BTreeMap<String, String>, BTreeMap<String, Extrinsics>) {
     let dir = scenario();
-    let (_, site) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "refine", "origin": origin()}))).await;
-    let site = site["id"].as_str().unwrap().to_string();
-    let (s, c) =
-        app.json(upload_request(&format!("/api/v1/sites/{site}/clouds?kind=uav&name=uav"), std::fs::read(dir.join("uav_utm.laz")).unwrap())).await;
-    assert_eq!(s, 201, "{c}");
-    let (s, b) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/map"), json!({}))).await;
-    assert_eq!(s, 202, "{b}");
-    wait_for("map version", Duration::from_secs(120), async || {
-        let (_, v) = app.json(request("GET", &format!("/api/v1/sites/{site}/map/versions"))).await;
-        v.as_array().is_some_and(|a| !a.is_empty()).then_some(())
-    })
-    .await;
+    let site = common::site_with_uav_map(app, "refine", origin(), &dir.join("uav_utm.laz")).await;
     let mut cameras = BTreeMap::new();
     let mut truth = BTreeMap::new();
     for entry in camera_entries() {

@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use common::ws::{collect, connect, next_json, serve};
-use common::{Backend, TestApp, json_request, post_detections, request, upload_request, wait_for};
+use common::{Backend, TestApp, json_request, post_detections, request, site_with_uav_map, wait_for};
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin_tracking::io::objects::{self, FusedObject, ObjectsLine};
@@ -50,19 +50,7 @@ async fn smoothed_history(backend: Backend) {
     let addr = serve(&app).await;
     // The site, a map from the UAV cloud (placed by its CRS) and the calibrated cameras.
     let o = sitetwin::synth::frames::ORIGIN;
-    let (_, site) =
-        app.json(json_request("POST", "/api/v1/sites", json!({"name": "history", "origin": {"lat": o.lat, "lon": o.lon, "h": o.h}}))).await;
-    let site = site["id"].as_str().unwrap().to_string();
-    let (s, c) =
-        app.json(upload_request(&format!("/api/v1/sites/{site}/clouds?kind=uav&name=uav"), std::fs::read(dir.join("uav_utm.laz")).unwrap())).await;
-    assert_eq!(s, 201, "{c}");
-    let (s, b) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/map"), json!({}))).await;
-    assert_eq!(s, 202, "{b}");
-    wait_for("map", Duration::from_secs(300), async || {
-        let v = get(&app, &format!("/api/v1/sites/{site}/map/versions")).await;
-        (!v.as_array()?.is_empty()).then_some(())
-    })
-    .await;
+    let site = site_with_uav_map(&app, "history", json!({"lat": o.lat, "lon": o.lon, "h": o.h}), &dir.join("uav_utm.laz")).await;
     let file: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("cameras.json")).unwrap()).unwrap();
     let mut cameras = BTreeMap::new();
     for entry in file["cameras"].as_array().unwrap() {

@@ -216,6 +216,24 @@ pub fn shared_data() -> Option<PathBuf> {
     }
 }
 
+/// A site named `name` at `origin` (`{"lat","lon","h"}`) whose map is the UAV cloud `uav` (placed
+/// by its CRS), once its first map version is built; returns its id.
+pub async fn site_with_uav_map(app: &TestApp, name: &str, origin: serde_json::Value, uav: &Path) -> String {
+    let (s, site) = app.json(json_request("POST", "/api/v1/sites", serde_json::json!({"name": name, "origin": origin}))).await;
+    assert_eq!(s, 201, "{site}");
+    let site = site["id"].as_str().unwrap().to_string();
+    let (s, c) = app.json(upload_request(&format!("/api/v1/sites/{site}/clouds?kind=uav&name=uav"), std::fs::read(uav).unwrap())).await;
+    assert_eq!(s, 201, "{c}");
+    let (s, b) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/map"), serde_json::json!({}))).await;
+    assert_eq!(s, 202, "{b}");
+    wait_for("map version", std::time::Duration::from_secs(300), async || {
+        let (_, v) = app.json(request("GET", &format!("/api/v1/sites/{site}/map/versions"))).await;
+        v.as_array().is_some_and(|a| !a.is_empty()).then_some(())
+    })
+    .await;
+    site
+}
+
 /// Posts a detections file (DESIGN.md lines) in time order, each instant's frames (within 20 ms) one
 /// batch per camera, `t` shifted by `epoch`; `cameras` maps a camera's name to its server id.
 /// Returns how many frames went and the newest time sent.
