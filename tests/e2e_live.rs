@@ -9,13 +9,11 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::Duration;
 
-use axum::body::Body;
-use axum::http::Request;
-use common::ws::{Client, connect, next_json, serve};
-use common::{Backend, TestApp, json_request, request, upload_request, wait_for};
+use common::ws::{Client, collect, connect, next_json, serve};
+use common::{Backend, TestApp, json_request, post_detections, request, upload_request, wait_for};
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use sitetwin::synth::{Scale, SynthConfig, generate};
@@ -132,54 +130,26 @@ async fn e2e(backend: Backend) {
     // A live client, from before the first frame.
     let mut live = connect(addr, &format!("/api/v1/sites/{site}/live")).await;
     assert_eq!(next_json(&mut live).await["type"], "snapshot");
-    let seen: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let collector = tokio::spawn({
-        let seen = seen.clone();
-        async move {
-            // The server pings every 15 s: a slow run outlives that, and a ping is not the end.
-            loop {
-                match tokio::time::timeout(Duration::from_secs(30), live.next()).await {
-                    Ok(Some(Ok(Message::Text(t)))) => seen.lock().unwrap().push(serde_json::from_str(&t).unwrap()),
-                    Ok(Some(Ok(Message::Ping(_) | Message::Pong(_)))) => {}
-                    _ => break,
-                }
-            }
-        }
-    });
+    let (seen, collector) = collect(live);
 
     // Stream the detections in time order, each instant's frames one batch per camera.
-    let text = std::fs::read_to_string(dir.join("detections.jsonl")).unwrap();
-    let mut frames: Vec<Value> = text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect();
-    frames.sort_by(|a, b| a["t"].as_f64().unwrap().total_cmp(&b["t"].as_f64().unwrap()));
-    let mut k = 0;
-    while k < frames.len() {
-        let t = frames[k]["t"].as_f64().unwrap();
-        let mut batches: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        while k < frames.len() && frames[k]["t"].as_f64().unwrap() - t < 0.02 {
-            let mut f = frames[k].clone();
-            f["t"] = json!(f["t"].as_f64().unwrap() + EPOCH);
-            batches.entry(f["camera"].as_str().unwrap().to_string()).or_default().push(f.to_string());
-            k += 1;
-        }
-        for (name, lines) in batches {
-            let req = Request::post(format!("/api/v1/cameras/{}/detections", cameras[&name])).body(Body::from(lines.join("\n"))).unwrap();
-            let (s, ack) = app.json(req).await;
-            assert_eq!(s, 200, "{ack}");
-        }
-    }
-    let t_last = frames.last().unwrap()["t"].as_f64().unwrap() + EPOCH;
+    let (frames, t_last) = post_detections(&app, &dir.join("detections.jsonl"), &cameras, EPOCH).await;
     // Caught up and quiet: the last frame fused and no step emitted for a while (the idle flush done).
     let mut previous = Value::Null;
     let status = wait_for("pipeline caught up", Duration::from_secs(120), async || {
         tokio::time::sleep(Duration::from_millis(800)).await;
         let (_, st) = app.json(request("GET", &format!("/api/v1/sites/{site}/pipeline"))).await;
-        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15) && st["steps"] == previous["steps"];
+        let quiet = st["last_t"].as_f64().is_some_and(|t| t >= t_last - 0.15)
+            && st["steps"] == previous["steps"]
+            && st["smoothed_t"] == st["last_t"];
         previous = st.clone();
         quiet.then_some(st)
     })
     .await;
     assert_eq!(status["state"], "running", "{status}");
-    // The store commits in batches shortly after the live fan-out: wait for the newest step.
+    // The store commits in batches shortly after the live fan-out: wait for the newest step (and
+    // the revisions queued behind it).
+    app.state.objects.flush().await.unwrap();
     let t_step = status["last_t"].as_f64().unwrap();
     wait_for("store caught up", Duration::from_secs(30), async || {
         let (_, now) = app.json(request("GET", &format!("/api/v1/sites/{site}/objects?at={t_step}&max_age=0.001"))).await;
@@ -187,8 +157,8 @@ async fn e2e(backend: Backend) {
     })
     .await;
     // Frames go in time order; a pause on a loaded machine may flush the re-ordering window early.
-    assert!(status["late_frames"].as_u64().unwrap() <= frames.len() as u64 / 100, "{status}");
-    assert!(status["frames"].as_u64().unwrap() >= frames.len() as u64 - 2, "every frame fused once: {status}");
+    assert!(status["late_frames"].as_u64().unwrap() <= frames as u64 / 100, "{status}");
+    assert!(status["frames"].as_u64().unwrap() >= frames as u64 - 2, "every frame fused once: {status}");
 
     // History: every object's trajectory, page by page, back into fusion steps.
     let range = format!("from={}&to={}", EPOCH - 10.0, t_last + 10.0);
@@ -206,6 +176,7 @@ async fn e2e(backend: Backend) {
     }
     assert!(!objects_seen.is_empty());
     let mut steps: BTreeMap<i64, Vec<FusedObject>> = BTreeMap::new();
+    let mut smoothed = std::collections::HashSet::new();
     for (id, class) in &objects_seen {
         let mut cursor: Option<String> = None;
         loop {
@@ -217,6 +188,9 @@ async fn e2e(backend: Backend) {
                 let pos: [f64; 3] = serde_json::from_value(p["position"].clone()).unwrap();
                 let method = p["method"].as_str().unwrap();
                 steps.entry(t_us).or_default().push(FusedObject::at(id.clone(), class.clone(), pos, method));
+                if p["smoothed"] == true {
+                    smoothed.insert((t_us, id.clone()));
+                }
             }
             cursor = tr["next_cursor"].as_str().map(str::to_string);
             if cursor.is_none() {
@@ -226,7 +200,8 @@ async fn e2e(backend: Backend) {
     }
     let stored: Vec<ObjectsLine> = steps.into_iter().map(|(t_us, objects)| ObjectsLine { t: t_us as f64 / 1e6, objects }).collect();
 
-    // What the live client saw is what was stored.
+    // What the live client saw is what was stored, until the store revised it with the positions
+    // smoothed over the frames after it (`--smoothing-lag`): those moved, but not far.
     // The client may still be catching up on a loaded machine: wait (bounded) for the newest step.
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     while std::time::Instant::now() < deadline && seen.lock().unwrap().last().is_none_or(|l| l["seq"] != status["steps"]) {
@@ -247,12 +222,18 @@ async fn e2e(backend: Backend) {
         for o in step["objects"].as_array().unwrap() {
             let stored = line.objects.iter().find(|s| s.id == o["id"].as_str().unwrap()).unwrap_or_else(|| panic!("live object {} not stored at {t_us}", o["id"]));
             let p: [f64; 3] = serde_json::from_value(o["position"].clone()).unwrap();
-            assert!((0..3).all(|i| (p[i] - stored.position[i]).abs() < 1e-6));
+            if smoothed.contains(&(t_us, stored.id.clone())) {
+                let d = (0..3).map(|i| (p[i] - stored.position[i]).powi(2)).sum::<f64>().sqrt();
+                assert!(d < 1.5, "live {p:?} vs smoothed {:?} at {t_us}", stored.position);
+            } else {
+                assert!((0..3).all(|i| (p[i] - stored.position[i]).abs() < 1e-6));
+            }
             assert!(o["wgs84"][0].as_f64().unwrap().abs() > 1.0, "live positions carry WGS84");
             compared += 1;
         }
     }
     assert!(compared > 0);
+    assert_eq!(smoothed.len(), stored.iter().map(|l| l.objects.len()).sum::<usize>(), "the idle pipeline smoothed all the stored history");
 
     // Against the truth, and against the offline pipeline on the same calibrated cameras and map.
     let truth = objects::parse(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap(), "truth.jsonl").unwrap();

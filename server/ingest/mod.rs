@@ -10,6 +10,7 @@ pub mod lines;
 pub mod log;
 pub mod output;
 pub mod runner;
+pub mod smoothing;
 pub mod source;
 pub mod store_source;
 
@@ -20,7 +21,7 @@ use sitetwin_tracking::io::FrameDetections;
 use tokio::sync::mpsc;
 
 use crate::storage::ingest::LoggedFrame;
-use crate::twin::{Changes, FusedStep};
+use crate::twin::{Changes, PipelineOutput};
 pub use log::LogWriter;
 pub use runner::{IncomingFrame, PipelineCamera, RunnerConfig, RunnerHandle, RunnerStatus};
 pub use source::{LiveCamera, LiveMap, SiteSource, SiteState, StoredObject};
@@ -49,7 +50,7 @@ pub struct Ingest {
     source: Arc<dyn SiteSource>,
     changes: Arc<Changes>,
     config: RunnerConfig,
-    out: mpsc::Sender<Arc<FusedStep>>,
+    out: mpsc::Sender<PipelineOutput>,
     runners: Mutex<HashMap<String, RunnerHandle>>,
 }
 
@@ -60,13 +61,13 @@ impl std::fmt::Debug for Ingest {
 }
 
 impl Ingest {
-    /// The service; fused steps of every site go to `out`. Call on the runtime.
+    /// The service; fused steps (and their smoothed revisions) of every site go to `out`. Call on the runtime.
     pub fn new(
         log: LogWriter,
         source: Arc<dyn SiteSource>,
         changes: Arc<Changes>,
         config: RunnerConfig,
-        out: mpsc::Sender<Arc<FusedStep>>,
+        out: mpsc::Sender<PipelineOutput>,
     ) -> Ingest {
         Ingest { log, source, changes, config, out, runners: Mutex::new(HashMap::new()) }
     }

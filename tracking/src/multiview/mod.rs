@@ -5,6 +5,14 @@
 //! The same pipeline runs offline (`sitetwin fuse` pushes a whole file, then [`SitePipeline::finish`])
 //! and live (a server pushes frames as they arrive). Output is a [`Step`] per distinct input
 //! timestamp, or per tick of a fixed clock ([`Cadence`]): every object considered present then.
+//!
+//! Offline, [`PipelineConfig::smoothing_lag`] holds each step and gives it smoothed. Live, the
+//! server needs both: the filtered step at once (its websocket) and the smoothed one once final
+//! (its stored history). [`PipelineConfig::external_smoother`] keeps `push`/`finish` giving the
+//! live steps and hands the smoother's input out ([`SitePipeline::take_smoother_input`]) for a
+//! [`smoothing::StepSmoother`] run elsewhere: fed the same records and steps, it gives exactly what
+//! `sitetwin fuse` would. Elsewhere, because its backward pass is a burst of work every half lag
+//! that would hold up the live steps behind it.
 
 pub mod frame_rate;
 pub mod refine;
@@ -17,6 +25,7 @@ use crate::backproject::{backproject, BackprojectConfig, FootObservation, Ground
 use crate::camera::Camera;
 use crate::detection::Detection;
 use crate::error::{Result, TrackingError};
+use crate::fusion::smoother::FilterRecord;
 use crate::fusion::sync::ReorderBuffer;
 use crate::fusion::{Fusion, FusionConfig, ObjectEstimate, Observation, LOW_FRAME_RATE};
 use crate::gmc::Affine2;
@@ -80,6 +89,15 @@ pub struct Step {
     pub t: f64,
     /// The objects.
     pub objects: Vec<ObjectEstimate>,
+}
+
+/// What a [`smoothing::StepSmoother`] outside the pipeline takes ([`PipelineConfig::external_smoother`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SmootherInput {
+    /// The fusion's recorded filter states, in order.
+    pub records: Vec<FilterRecord>,
+    /// The live steps, in order.
+    pub steps: Vec<Step>,
 }
 
 /// Counters for reports.
@@ -158,6 +176,8 @@ pub struct SitePipeline {
     fps: f64,
     feet: Option<Vec<FootRecord>>,
     smoother: Option<smoothing::StepSmoother>,
+    /// With [`PipelineConfig::external_smoother`]: what the smoother has not taken yet.
+    smoother_input: Option<SmootherInput>,
     /// The observations of the frames stamped with one instant, not fused yet: synchronised
     /// cameras' frames are fused together ([`Fusion::update_instant`]).
     instant: Option<(f64, Vec<(usize, Vec<Observation>)>)>,
@@ -189,6 +209,10 @@ pub struct PipelineConfig {
     /// frames after it too ([`smoothing`]). `None` (the default, and what a live site needs): each
     /// step as soon as it is complete, from the frames up to it.
     pub smoothing_lag: Option<f64>,
+    /// With `smoothing_lag`: [`SitePipeline::push`] and [`SitePipeline::finish`] return the live
+    /// steps, as without it, and the smoother's input waits for [`SitePipeline::take_smoother_input`]
+    /// (a live server smooths its stored history on another thread). Off by default.
+    pub external_smoother: bool,
     /// Also fuse the boxes of camera tracks the tracker has not confirmed yet (a track's first box,
     /// and every box of a track it could not link to the next frame). Default in
     /// [`PipelineConfig::new`]: on below [`LOW_FRAME_RATE`] fps. There people move about a box width
@@ -213,6 +237,7 @@ impl PipelineConfig {
             in_order_cameras: false,
             cadence: Cadence::PerTimestamp,
             smoothing_lag: None,
+            external_smoother: false,
             fuse_unconfirmed: fps < LOW_FRAME_RATE,
         }
     }
@@ -237,6 +262,9 @@ impl SitePipeline {
             && !(lag.is_finite() && lag > 0.0)
         {
             return Err(TrackingError::Input(format!("smoothing lag {lag} must be a positive number of seconds")));
+        }
+        if config.external_smoother && config.smoothing_lag.is_none() {
+            return Err(TrackingError::Input("an external smoother needs a smoothing lag: it smooths over that lag".into()));
         }
         match config.method {
             Method::Raymarch if map.is_none() => {
@@ -281,7 +309,8 @@ impl SitePipeline {
             tracker: config.tracker,
             fps: config.fps,
             feet: None,
-            smoother: config.smoothing_lag.map(smoothing::StepSmoother::new),
+            smoother: config.smoothing_lag.filter(|_| !config.external_smoother).map(smoothing::StepSmoother::new),
+            smoother_input: config.external_smoother.then(SmootherInput::default),
             instant: None,
         })
     }
@@ -401,10 +430,27 @@ impl SitePipeline {
             // before it are final now, without waiting for a frame after them.
             self.ticks_before(s, self.buffer.released_through(), &mut steps);
         }
-        Ok(match &mut self.smoother {
-            Some(smoother) => smoother.push(self.fusion.take_records(), steps),
-            None => steps,
-        })
+        Ok(self.smooth(steps, false))
+    }
+
+    /// With [`PipelineConfig::external_smoother`], the records and live steps since the last call,
+    /// for [`smoothing::StepSmoother::push`]; otherwise empty.
+    pub fn take_smoother_input(&mut self) -> SmootherInput {
+        self.smoother_input.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Passes new steps through the smoother: the smoothed steps that are final (all of them at
+    /// `end`); or, for an external smoother, the steps themselves while they and the new records
+    /// wait for it.
+    fn smooth(&mut self, steps: Vec<Step>, end: bool) -> Vec<Step> {
+        if let Some(input) = &mut self.smoother_input {
+            input.records.extend(self.fusion.take_records());
+            input.steps.extend(steps.iter().cloned());
+            return steps;
+        }
+        let Some(smoother) = &mut self.smoother else { return steps };
+        let records = self.fusion.take_records();
+        if end { smoother.finish(records, steps) } else { smoother.push(records, steps) }
     }
 
     /// End of input, or a pause in it (a live site whose cameras went quiet): releases and processes
@@ -419,10 +465,7 @@ impl SitePipeline {
         if let (Cadence::PerTimestamp, Some(t)) = (self.cadence, self.pending_t.take()) {
             steps.push(self.step(t));
         }
-        Ok(match &mut self.smoother {
-            Some(smoother) => smoother.finish(self.fusion.take_records(), steps),
-            None => steps,
-        })
+        Ok(self.smooth(steps, true))
     }
 
     /// The objects present at `t`; a predicted object (no camera saw it lately) is kept on the
@@ -591,6 +634,86 @@ mod tests {
         }
         pipeline.finish().unwrap();
         (fuse_unconfirmed, pipeline.stats().observations)
+    }
+
+    /// One person walking across the camera of [`observations_of_unlinkable_boxes`] at 10 fps, its
+    /// box jittered by a few pixels, through a pipeline set by `tune`; `pause_at`: frames after
+    /// which the input pauses (a live server's idle flush, then the held steps smoothed with what
+    /// there is). Returns the steps `push`/`finish` gave and, with an external smoother, what a
+    /// [`smoothing::StepSmoother`] fed after each call gave.
+    fn walk(tune: impl Fn(&mut PipelineConfig), pause_at: &[u64]) -> (Vec<Step>, Vec<Step>) {
+        let intrinsics = Intrinsics { fx: 500.0, fy: 500.0, cx: 319.5, cy: 179.5, distortion: Distortion::default() };
+        let extrinsics = Extrinsics::look_at(&Point3::new(0.0, -20.0, 8.0), &Point3::new(0.0, 0.0, 0.0)).unwrap();
+        let setup = CameraSetup { name: "a".into(), camera: Camera::new(640, 360, intrinsics, extrinsics).unwrap(), homography: None, tracker: None };
+        let points: Vec<Point3<f64>> = (-60..=60).flat_map(|i| (-60..=60).map(move |j| Point3::new(i as f64 * 0.5, j as f64 * 0.5, 0.0))).collect();
+        let map = Arc::new(SurfaceMap::build(&points, Default::default()).unwrap());
+        let mut config = PipelineConfig::new(Method::Raymarch, 10.0);
+        tune(&mut config);
+        let config_lag = config.smoothing_lag.filter(|_| config.external_smoother);
+        let mut pipeline = SitePipeline::new(vec![setup], Some(map), config).unwrap();
+        let (mut steps, mut revisions) = (Vec::new(), Vec::new());
+        let mut smoother = config_lag.map(smoothing::StepSmoother::new);
+        let mut feed = |pipeline: &mut SitePipeline, revisions: &mut Vec<Step>, pause: bool| {
+            let Some(smoother) = smoother.as_mut() else { return };
+            let input = pipeline.take_smoother_input();
+            revisions.extend(smoother.push(input.records, input.steps));
+            if pause {
+                revisions.extend(smoother.provisional());
+            }
+        };
+        for k in 0..80u64 {
+            let jitter = [3.0, -2.0, -4.0, 1.0, 4.0, -1.0][k as usize % 6];
+            let mut det = Detection::new(BBox::from_tlwh(200.0 + 3.0 * k as f64 + jitter, 148.0 - jitter, 16.0, 42.0), 1.0);
+            det.class = Some("person".into());
+            steps.extend(pipeline.push(CameraFrame { camera: 0, frame: k, t: k as f64 / 10.0, detections: vec![det], motion: None }).unwrap());
+            let pause = pause_at.contains(&k);
+            if pause {
+                steps.extend(pipeline.finish().unwrap());
+            }
+            feed(&mut pipeline, &mut revisions, pause);
+        }
+        steps.extend(pipeline.finish().unwrap());
+        feed(&mut pipeline, &mut revisions, true);
+        (steps, revisions)
+    }
+
+    #[test]
+    fn an_external_smoother_leaves_the_live_steps_alone_and_gives_the_offline_smoothed_steps() {
+        let (live, none) = walk(|_| {}, &[]);
+        assert!(none.is_empty(), "no smoother input unless asked for");
+        assert!(live.iter().filter(|s| !s.objects.is_empty()).count() > 50, "the walker is fused: {} steps, {} with objects", live.len(), live.iter().filter(|s| !s.objects.is_empty()).count());
+        let (offline, _) = walk(|c| c.smoothing_lag = Some(1.0), &[]);
+        let revised = |c: &mut PipelineConfig| {
+            c.smoothing_lag = Some(1.0);
+            c.external_smoother = true;
+        };
+        let (same_live, revisions) = walk(revised, &[]);
+        assert_eq!(same_live, live, "the live steps are those of a pipeline without revisions");
+        assert_eq!(revisions, offline, "the revisions are the offline smoothed steps");
+        assert!(offline.iter().zip(&live).any(|(s, l)| s.objects.iter().zip(&l.objects).any(|(a, b)| a.position != b.position)), "smoothing moved positions");
+
+        // Pauses give the held steps early, smoothed with what there is; the later frames revise them
+        // again, so the last revision of each step is (nearly) the offline one.
+        let (paused_live, paused) = walk(revised, &[30, 31, 55]);
+        assert_eq!(paused_live, live, "pauses change no live step (frames arrive in order)");
+        assert!(paused.len() > offline.len(), "the pauses gave steps before they were final");
+        let mut last: Vec<Step> = Vec::new();
+        for r in paused {
+            match last.iter_mut().find(|s| s.t == r.t) {
+                Some(s) => *s = r,
+                None => last.push(r),
+            }
+        }
+        // Not bit for bit: a pause hands the smoother its records in other chunks, so a step may be
+        // final with a few more or fewer frames after it than the lag.
+        assert_eq!(last.iter().map(|s| s.t).collect::<Vec<_>>(), offline.iter().map(|s| s.t).collect::<Vec<_>>());
+        let worst = last
+            .iter()
+            .zip(&offline)
+            .flat_map(|(a, b)| a.objects.iter().zip(&b.objects).map(|(p, q)| (p.position - q.position).norm()))
+            .fold(0.0, f64::max);
+        eprintln!("paused run: final revisions within {worst:.2e} m of the offline smoothed steps");
+        assert!(worst < 0.02, "a paused run's final revisions are within {worst} m of the offline ones");
     }
 
     #[test]
