@@ -317,13 +317,16 @@ async function viewerPage(browser) {
     await page.waitForFunction(() => window.sitetwin.mode === 'history', null, { timeout: PATIENCE_MS }).catch(() => {
       throw new Error('mode did not switch to history after #history-load');
     });
+    const summary = await page.textContent('#history-time');
+    must(/positions \(([^)]+) smoothed\)/.test(summary), `the history summary does not say how many positions are smoothed: ${summary}`);
     // The object with the most stored positions; a sample time well before the page loaded (so
-    // the page and this script saw the same samples) with stored neighbours on both sides.
+    // the page and this script saw the same samples: the server revises a stored position with its
+    // smoothed one about 1.5 smoothing lags, 3 s, after it) with stored neighbours on both sides.
     const list = await getJson(cfg.url, `/api/v1/sites/${cfg.site || (await page.evaluate(() => window.sitetwin.siteId))}/objects?from=${historyFrom}&to=${historyTo}&limit=1000`);
     must(list.objects.length > 0, `the API has no objects stored between ${historyFrom} and ${historyTo}`);
     let chosen = null;
     for (const o of list.objects) {
-      const points = (await trajectory(o.id, historyFrom, historyTo)).filter((p) => p.t < loadedAt - 3);
+      const points = (await trajectory(o.id, historyFrom, historyTo)).filter((p) => p.t < loadedAt - 6);
       if (points.length >= 3 && (!chosen || points.length > chosen.points.length)) chosen = { id: o.id, points };
     }
     must(chosen, 'no stored object has three positions before the page loaded its history');

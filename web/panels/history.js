@@ -155,13 +155,16 @@ export class HistoryPanel {
     this.tracks = tracks;
     this.range = { from, to };
     const count = tracks.reduce((n, t) => n + t.points.length, 0);
+    // The server revises stored positions with smoothed ones a couple of seconds after they are
+    // fused; the newest ones of a running site are still the live, filtered ones.
+    const smoothed = tracks.reduce((n, t) => n + t.points.filter((p) => p.smoothed).length, 0);
     this.$slider.min = String(from);
     this.$slider.max = String(to);
     this.$slider.value = String(from);
     this.setLoaded(true);
     this.state.mode = 'history';
     this.viewer.clearTrails();
-    this.summary = `${tracks.length} objects, ${count.toLocaleString()} positions`;
+    this.summary = `${tracks.length} objects, ${count.toLocaleString()} positions (${smoothed === count ? 'all' : smoothed.toLocaleString()} smoothed)`;
     this.seek(from);
   }
 
