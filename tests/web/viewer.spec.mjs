@@ -374,8 +374,10 @@ async function viewerPage(browser) {
     const id = figures.history && figures.history.object;
     must(id, 'the history check found no object to look for in the export');
     const range = await page.evaluate(() => [document.getElementById('history-slider').min, document.getElementById('history-slider').max].map(Number));
-    // The range may end after now, and the site is live: compare what was stored well before it.
-    const settled = Date.now() / 1000 - 2;
+    // The range may end after now, and the site is live: compare what was stored well before it,
+    // and before the page loaded it: the server revises a stored position with its smoothed one
+    // about 3 s after it (1.5 smoothing lags), so a newer one may have changed since.
+    const settled = Math.min(Date.now() / 1000 - 2, loadedAt - 6);
     const stored = (await trajectory(id, range[0], range[1])).filter((p) => p.t < settled);
     must(stored.length > 0, `object ${id} has no stored positions in the loaded range`);
     for (const [button, format] of [['#export-geojson', 'geojson'], ['#export-mfjson', 'mfjson']]) {
