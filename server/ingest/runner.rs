@@ -577,13 +577,15 @@ impl Runner {
         }
         let revisions = self.smoothing.as_ref().map(Smoothing::ready).unwrap_or_default();
         for step in revisions {
-            if let Some(smoothed) = smoothed_step(&self.site_id, &frame, version, &step, &names, &self.ids) {
-                if self.out.blocking_send(PipelineOutput::Smoothed(Arc::new(smoothed))).is_err() {
-                    return Err(Stop::ServerStopping);
-                }
-                self.status.lock().unwrap_or_else(|e| e.into_inner()).smoothed_steps += 1;
+            let smoothed = smoothed_step(&self.site_id, &frame, version, &step, &names, &self.ids);
+            let sent = smoothed.is_some();
+            if let Some(smoothed) = smoothed
+                && self.out.blocking_send(PipelineOutput::Smoothed(Arc::new(smoothed))).is_err()
+            {
+                return Err(Stop::ServerStopping);
             }
             let mut s = self.status.lock().unwrap_or_else(|e| e.into_inner());
+            s.smoothed_steps += u64::from(sent);
             s.smoothed_t = Some(s.smoothed_t.map_or(step.t, |t| t.max(step.t)));
         }
         if let Some(p) = &self.pipeline {
