@@ -6,6 +6,9 @@
 //! the map, and prints: build time and memory, `march` rays/s (median of 5 runs, rayon over T
 //! threads), `march_reference` rays/s on the first M rays (default 10 000), their ratio, outcome
 //! counts, and how often the two paths agree (both hit within 2 cm, or the same kind of miss).
+//! `march` takes the rays one at a time in the order generated (random), each ray a fresh set of
+//! cache misses; `march_batch` takes them all at once and marches them ordered by where they land
+//! (see `surface::batch`), and the bench checks that it returns the same outcomes bit for bit.
 //!
 //! With `--outcomes FILE` it also checks `march` against an earlier build of itself on the same
 //! rays: the first run writes every outcome to FILE, a later run (same MAP and N) reads FILE and
@@ -137,17 +140,7 @@ fn run(args: &Args) {
     );
     drop(cloud);
     let rays = rays(&map, args.rays);
-    let mut times = Vec::new();
-    let mut outcomes = Vec::new();
-    let cpu_before = cpu_seconds();
-    for _ in 0..5 {
-        let t = Instant::now();
-        outcomes = rays.par_iter().map(|(o, d)| map.march(o, d)).collect();
-        times.push(t.elapsed().as_secs_f64());
-    }
-    let per_cpu = cpu_before.zip(cpu_seconds()).map(|(a, b)| 5.0 * rays.len() as f64 / (b - a));
-    times.sort_by(f64::total_cmp);
-    let fast = rays.len() as f64 / times[2];
+    let (fast, per_cpu, outcomes) = five_runs(rays.len(), || rays.par_iter().map(|(o, d)| map.march(o, d)).collect());
     println!("march: {:.0} rays/s (median of 5 runs over {} rays); {}", fast, rays.len(), count(&outcomes));
     if let Some(r) = per_cpu {
         println!("march: {r:.0} rays per CPU-second (all 5 runs; ×{} threads would be the unloaded rate)", rayon::current_num_threads());
@@ -155,6 +148,13 @@ fn run(args: &Args) {
 
     if let Some(path) = &args.outcomes {
         compare_with_file(path, &outcomes);
+    }
+
+    let (batched, per_cpu, batch) = five_runs(rays.len(), || map.march_batch(&rays));
+    let differ = batch.iter().zip(&outcomes).filter(|(a, b)| record(a) != record(b)).count();
+    println!("march_batch: {batched:.0} rays/s (median of 5 runs, ordering included); {differ} outcomes differ from march's");
+    if let Some(r) = per_cpu {
+        println!("march_batch: {r:.0} rays per CPU-second; ×{:.2} march's wall rate", batched / fast);
     }
 
     let m = args.reference_rays.min(rays.len());
@@ -186,6 +186,22 @@ fn run(args: &Args) {
         q(0.5),
         q(0.99)
     );
+}
+
+/// Runs `march` 5 times: the median rate in rays per wall second, rays per CPU-second over all
+/// runs (where the process's CPU time is readable), and the last run's outcomes.
+fn five_runs(n: usize, march: impl Fn() -> Vec<RayOutcome>) -> (f64, Option<f64>, Vec<RayOutcome>) {
+    let mut times = Vec::new();
+    let mut outcomes = Vec::new();
+    let cpu_before = cpu_seconds();
+    for _ in 0..5 {
+        let t = Instant::now();
+        outcomes = march();
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let per_cpu = cpu_before.zip(cpu_seconds()).map(|(a, b)| 5.0 * n as f64 / (b - a));
+    times.sort_by(f64::total_cmp);
+    (n as f64 / times[2], per_cpu, outcomes)
 }
 
 /// An outcome as a fixed-size record: kind, range, hit point and normal (bits of the f64s).

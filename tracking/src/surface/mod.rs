@@ -12,6 +12,9 @@
 //! - [`SurfaceMap::march_reference`], the rule by k-d tree sphere tracing ([`reference`]), for
 //!   tests and as the benchmark's baseline.
 //!
+//! [`SurfaceMap::march_batch`] marches many rays at once in an order that keeps neighbouring rays
+//! together, so that they share cached bricks ([`batch`]): the same outcomes, several times faster.
+//!
 //! It also holds the terrain model ([`dtm`]) behind [`SurfaceMap::ground_height`], so the 3D
 //! stage can tell a hit on the ground from one on a truck roof, and the local normals behind
 //! [`SurfaceMap::normal_at`].
@@ -25,6 +28,7 @@
 //! Coordinates inside are relative to the grid corner (f64), so UTM-sized site offsets cost no
 //! precision.
 
+mod batch;
 mod clearance;
 mod columns;
 pub mod config;
