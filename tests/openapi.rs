@@ -26,6 +26,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("get", "/api/v1/cameras/{cid}"),
     ("put", "/api/v1/cameras/{cid}"),
     ("delete", "/api/v1/cameras/{cid}"),
+    ("get", "/api/v1/cameras/{cid}/view"),
     ("get", "/api/v1/sites/{id}/live"),
     ("post", "/api/v1/cameras/{cid}/detections"),
     ("get", "/api/v1/cameras/{cid}/ingest"),

@@ -4,6 +4,7 @@
 
 pub mod auth;
 mod camera_refinement;
+mod camera_view;
 pub mod cameras;
 pub mod clouds;
 pub mod error;
@@ -96,6 +97,7 @@ pub fn routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .merge(clouds::router())
         .merge(cameras::router())
         .merge(camera_refinement::router())
+        .merge(camera_view::router())
         .merge(live::router())
         .merge(registrations::router())
         .merge(map::router())

@@ -1,0 +1,150 @@
+//! `GET /api/v1/cameras/{cid}/view`: what a camera sees of the site map, with occlusion.
+//!
+//! A safety manager asks which ground each camera covers and what a truck or a container hides
+//! from it. The answer is a grid of the image's pixels, each marched into the site's current map
+//! (the live pipeline's cached surface) as its foot rays are: the map point it sees, how far, and
+//! whether that point is ground (within [`GROUND_BAND`] of the terrain model) or something standing
+//! on it. The grid's rays go in one [`SurfaceMap::march_batch`] on the blocking pool, which orders
+//! them by where they land, so a fine grid costs milliseconds.
+
+use axum::extract::State;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+use sitetwin_tracking::surface::{RayOutcome, SurfaceMap};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::AppState;
+use super::auth::{Authorized, Viewer};
+use super::cameras::require_camera;
+use super::error::{ApiError, Problem};
+use super::extract::{ApiPath, ApiQuery};
+
+/// Most samples per axis, and in all: 256 × 256 pixels of a view are finer than any screen needs.
+const MAX_PER_AXIS: u32 = 256;
+const MAX_SAMPLES: u32 = 256 * 256;
+/// A hit this close to the terrain model's height (metres) is ground.
+const GROUND_BAND: f64 = 0.3;
+
+pub(super) fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new().routes(routes!(camera_view))
+}
+
+/// The pixel grid of a view.
+#[derive(Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+pub struct ViewParams {
+    /// Samples across the image, 1–256. Default 64.
+    cols: Option<u32>,
+    /// Samples down the image, 1–256. Default 36. At most 65 536 samples in all.
+    rows: Option<u32>,
+}
+
+/// What one pixel of the grid sees.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ViewSample {
+    /// The pixel (u right, v down, pixel centres at half-integers), at the centre of its grid cell.
+    pub pixel: [f64; 2],
+    /// `hit` (the ray meets the map), `left_map` (it leaves the map's bounds: sky, or past the
+    /// mapped area), `out_of_range` (nothing within 300 m), `outside` (it never enters the map) or
+    /// `no_ray` (the pixel has no ray, e.g. outside the distortion model's valid field).
+    pub outcome: &'static str,
+    /// The map point seen, site frame (ENU metres); only for a hit.
+    pub point: Option<[f64; 3]>,
+    /// Its distance from the camera centre, metres; only for a hit.
+    pub range: Option<f64>,
+    /// Whether the point is ground (within 0.3 m of the terrain model) rather than something on it;
+    /// only for a hit, and null where the terrain model has no height.
+    pub ground: Option<bool>,
+}
+
+/// A camera's view of the current site map.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CameraView {
+    /// The camera id.
+    pub camera_id: String,
+    /// The map version marched into.
+    pub map_version: i64,
+    /// The camera centre, site frame.
+    pub centre: [f64; 3],
+    /// Grid size.
+    pub cols: u32,
+    /// Grid size.
+    pub rows: u32,
+    /// How many samples hit the map, and how many of those are ground.
+    pub hits: usize,
+    /// See `hits`.
+    pub ground_hits: usize,
+    /// `cols × rows` samples, row by row from the top left.
+    pub samples: Vec<ViewSample>,
+}
+
+/// What a camera sees of the site's current map: a grid of its pixels marched into the map, with
+/// the point each one sees and whether it is ground. A 409 when the site has no map yet.
+#[utoipa::path(get, path = "/api/v1/cameras/{cid}/view", tag = "cameras",
+    params(("cid" = String, Path, description = "camera id"), ViewParams),
+    responses((status = 200, body = CameraView), (status = 400, body = Problem), (status = 404, body = Problem),
+        (status = 409, body = Problem)))]
+async fn camera_view(
+    _auth: Authorized<Viewer>,
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(params): ApiQuery<ViewParams>,
+) -> Result<axum::Json<CameraView>, ApiError> {
+    let (cols, rows) = (params.cols.unwrap_or(64), params.rows.unwrap_or(36));
+    if !(1..=MAX_PER_AXIS).contains(&cols) || !(1..=MAX_PER_AXIS).contains(&rows) || cols * rows > MAX_SAMPLES {
+        return Err(ApiError::bad_request(format!(
+            "cols and rows must each be 1–{MAX_PER_AXIS} (at most {MAX_SAMPLES} samples); got {cols} × {rows}"
+        )));
+    }
+    let row = require_camera(&state, &id).await?;
+    let surface = state.maps.surface(&state.db, &row.site_id).await.map_err(ApiError::internal)?.ok_or_else(|| {
+        ApiError::conflict(format!("site `{}` has no map yet: upload its clouds and build one (POST /api/v1/sites/{}/map)", row.site_id, row.site_id))
+    })?;
+    let camera = row.camera();
+    let map = surface.surface.clone();
+    let (width, height) = (row.record.width as f64, row.record.height as f64);
+    let samples = tokio::task::spawn_blocking(move || {
+        let pixels: Vec<Vector2<f64>> = (0..rows)
+            .flat_map(|j| (0..cols).map(move |i| Vector2::new((i as f64 + 0.5) * width / cols as f64, (j as f64 + 0.5) * height / rows as f64)))
+            .collect();
+        let rays: Vec<Option<_>> = pixels.iter().map(|p| camera.pixel_to_ray(p)).collect();
+        let marched = map.march_batch(&rays.iter().flatten().copied().collect::<Vec<_>>());
+        let mut outcomes = marched.into_iter();
+        pixels.iter().zip(&rays).map(|(p, ray)| sample(&map, p, ray.as_ref().and_then(|_| outcomes.next()))).collect::<Vec<_>>()
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("marching the view crashed: {e}")))?;
+    let hits = samples.iter().filter(|s| s.point.is_some()).count();
+    let ground_hits = samples.iter().filter(|s| s.ground == Some(true)).count();
+    let centre = row.camera().centre();
+    Ok(axum::Json(CameraView {
+        camera_id: row.id,
+        map_version: surface.version,
+        centre: [centre.x, centre.y, centre.z],
+        cols,
+        rows,
+        hits,
+        ground_hits,
+        samples,
+    }))
+}
+
+/// The sample of pixel `p` from its ray's outcome (`None`: the pixel has no ray).
+fn sample(map: &SurfaceMap, p: &Vector2<f64>, outcome: Option<RayOutcome>) -> ViewSample {
+    let mut s = ViewSample { pixel: [p.x, p.y], outcome: "no_ray", point: None, range: None, ground: None };
+    s.outcome = match outcome {
+        None | Some(RayOutcome::InvalidRay) => "no_ray",
+        Some(RayOutcome::Hit(h)) => {
+            s.point = Some([h.point.x, h.point.y, h.point.z]);
+            s.range = Some(h.range);
+            s.ground = map.ground_height(h.point.x, h.point.y).map(|g| (h.point.z - g).abs() <= GROUND_BAND);
+            "hit"
+        }
+        Some(RayOutcome::LeftMap { .. }) => "left_map",
+        Some(RayOutcome::OutOfRange) => "out_of_range",
+        Some(RayOutcome::StartsOutside) => "outside",
+    };
+    s
+}
