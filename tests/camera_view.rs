@@ -57,7 +57,13 @@ async fn views(app: &TestApp) {
     let (s, c) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/cameras"), entry.clone())).await;
     assert_eq!(s, 201, "{c}");
     let cam = c["id"].as_str().unwrap().to_string();
-    for (query, needle) in [("cols=0", "cols and rows"), ("rows=257", "cols and rows"), ("cols=-3", "bad query"), ("colz=8", "bad query")] {
+    for (query, needle) in [
+        ("cols=0", "cols and rows"),
+        ("rows=257", "cols and rows"),
+        ("cols=1&corners=true", "with corners"),
+        ("cols=-3", "bad query"),
+        ("colz=8", "bad query"),
+    ] {
         refused(app, &format!("/api/v1/cameras/{cam}/view?{query}"), 400, needle).await;
     }
 
@@ -71,7 +77,7 @@ async fn views(app: &TestApp) {
     let (mut hits, mut ground, mut standing) = (0usize, 0usize, 0usize);
     for s in samples {
         let pixel = Vector2::new(s["pixel"][0].as_f64().unwrap(), s["pixel"][1].as_f64().unwrap());
-        assert!(pixel.x > 0.0 && pixel.x < record.width as f64 && pixel.y > 0.0 && pixel.y < record.height as f64, "{s}");
+        assert!(pixel.x > -0.5 && pixel.x < record.width as f64 - 0.5 && pixel.y > -0.5 && pixel.y < record.height as f64 - 0.5, "{s}");
         if s["outcome"] != "hit" {
             assert!(s["point"].is_null() && s["range"].is_null(), "{s}");
             continue;
@@ -92,6 +98,18 @@ async fn views(app: &TestApp) {
     eprintln!("{cam}: {hits} of {} samples hit the map, {ground} on ground, {standing} on things standing on it", samples.len());
     assert!(hits > samples.len() / 3, "{hits} hits");
     assert!(ground > hits / 4 && standing > 0, "ground {ground}, standing {standing} of {hits}");
+
+    // The nodes from corner to corner: the first and last samples are the image's corners; a
+    // single cell's centre is the image's centre.
+    let (s, nodes) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/view?cols=49&rows=28&corners=true"))).await;
+    assert_eq!(s, 200, "{nodes}");
+    assert_eq!(nodes["corners"], true);
+    let nodes = nodes["samples"].as_array().unwrap();
+    assert_eq!(nodes.len(), 49 * 28);
+    assert_eq!(nodes[0]["pixel"], json!([-0.5, -0.5]));
+    assert_eq!(nodes[nodes.len() - 1]["pixel"], json!([record.width as f64 - 0.5, record.height as f64 - 0.5]));
+    let (_, one) = app.json(request("GET", &format!("/api/v1/cameras/{cam}/view?cols=1&rows=1"))).await;
+    assert_eq!(one["samples"][0]["pixel"], json!([record.width as f64 / 2.0 - 0.5, record.height as f64 / 2.0 - 0.5]));
 }
 
 on_both_backends!(a_camera_view_is_its_pixels_marched_into_the_map, views);

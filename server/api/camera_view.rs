@@ -39,12 +39,17 @@ pub struct ViewParams {
     cols: Option<u32>,
     /// Samples down the image, 1–256. Default 36. At most 65 536 samples in all.
     rows: Option<u32>,
+    /// `false` (default): the centres of a `cols × rows` grid of cells over the image. `true`: the
+    /// grid's nodes from corner to corner of the image (`cols`, `rows` ≥ 2), for a mesh whose
+    /// outline is the image's edge.
+    corners: Option<bool>,
 }
 
 /// What one pixel of the grid sees.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ViewSample {
-    /// The pixel (u right, v down, pixel centres at half-integers), at the centre of its grid cell.
+    /// The pixel (u right, v down; pixel centres at integers as OpenCV's, so the image spans
+    /// `[−0.5, width − 0.5] × [−0.5, height − 0.5]`).
     pub pixel: [f64; 2],
     /// `hit` (the ray meets the map), `left_map` (it leaves the map's bounds: sky, or past the
     /// mapped area), `out_of_range` (nothing within 300 m), `outside` (it never enters the map) or
@@ -72,6 +77,8 @@ pub struct CameraView {
     pub cols: u32,
     /// Grid size.
     pub rows: u32,
+    /// Whether the samples are the grid's nodes (corner to corner) rather than its cells' centres.
+    pub corners: bool,
     /// How many samples hit the map, and how many of those are ground.
     pub hits: usize,
     /// See `hits`.
@@ -92,10 +99,12 @@ async fn camera_view(
     ApiPath(id): ApiPath<String>,
     ApiQuery(params): ApiQuery<ViewParams>,
 ) -> Result<axum::Json<CameraView>, ApiError> {
-    let (cols, rows) = (params.cols.unwrap_or(64), params.rows.unwrap_or(36));
-    if !(1..=MAX_PER_AXIS).contains(&cols) || !(1..=MAX_PER_AXIS).contains(&rows) || cols * rows > MAX_SAMPLES {
+    let (cols, rows, corners) = (params.cols.unwrap_or(64), params.rows.unwrap_or(36), params.corners.unwrap_or(false));
+    let least = if corners { 2 } else { 1 };
+    if !(least..=MAX_PER_AXIS).contains(&cols) || !(least..=MAX_PER_AXIS).contains(&rows) || cols * rows > MAX_SAMPLES {
+        let with = if corners { " with corners=true" } else { "" };
         return Err(ApiError::bad_request(format!(
-            "cols and rows must each be 1–{MAX_PER_AXIS} (at most {MAX_SAMPLES} samples); got {cols} × {rows}"
+            "cols and rows must each be {least}–{MAX_PER_AXIS}{with} (at most {MAX_SAMPLES} samples); got {cols} × {rows}"
         )));
     }
     let row = require_camera(&state, &id).await?;
@@ -106,9 +115,11 @@ async fn camera_view(
     let map = surface.surface.clone();
     let (width, height) = (row.record.width as f64, row.record.height as f64);
     let samples = tokio::task::spawn_blocking(move || {
-        let pixels: Vec<Vector2<f64>> = (0..rows)
-            .flat_map(|j| (0..cols).map(move |i| Vector2::new((i as f64 + 0.5) * width / cols as f64, (j as f64 + 0.5) * height / rows as f64)))
-            .collect();
+        // Pixel centres are at integers: the image spans [−0.5, side − 0.5] on each axis.
+        let at =
+            |k: u32, n: u32, side: f64| if corners { -0.5 + side * k as f64 / (n - 1) as f64 } else { -0.5 + side * (k as f64 + 0.5) / n as f64 };
+        let pixels: Vec<Vector2<f64>> =
+            (0..rows).flat_map(|j| (0..cols).map(move |i| Vector2::new(at(i, cols, width), at(j, rows, height)))).collect();
         let rays: Vec<Option<_>> = pixels.iter().map(|p| camera.pixel_to_ray(p)).collect();
         let marched = map.march_batch(&rays.iter().flatten().copied().collect::<Vec<_>>());
         let mut outcomes = marched.into_iter();
@@ -125,6 +136,7 @@ async fn camera_view(
         centre: [centre.x, centre.y, centre.z],
         cols,
         rows,
+        corners,
         hits,
         ground_hits,
         samples,
