@@ -431,7 +431,15 @@ async function viewerPage(browser) {
       return out;
     });
     const before = await grid();
+    // The exact view (the server's march of the footprint's nodes, occlusion included) follows the
+    // height-grid footprint; the picture is compared once it has been drawn.
+    const answered = page.waitForResponse((r) => r.url().includes('/view?'), { timeout: 15_000 })
+      .catch(() => { throw new Error('clicking a camera asked the server for no view of it'); });
     await page.locator('#camera-list [data-camera-id]').first().click();
+    const viewResponse = await answered;
+    must(viewResponse.status() === 200, `the camera view answered ${viewResponse.status()}: ${await viewResponse.text()}`);
+    const view = await viewResponse.json();
+    must(view.corners && view.samples.length === view.cols * view.rows && view.hits > 0, `the camera view hits nothing: ${view.hits} of ${view.samples.length}`);
     await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
     const after = await grid();
     let changed = 0;
@@ -440,7 +448,7 @@ async function viewerPage(browser) {
     // Live markers move between the two frames too, but they cover far less than this.
     must(share > 0.02, `only ${(share * 100).toFixed(2)} % of the canvas changed when the camera was clicked: no field of view drawn`);
     await shoot(page, 'camera-fov');
-    return `${(share * 100).toFixed(1)} % of the canvas covered by the field of view`;
+    return `${(share * 100).toFixed(1)} % of the canvas covered by the field of view; the server's view hits the map at ${view.hits} of its ${view.samples.length} nodes`;
   });
 
   phase.now = 'upload';

@@ -5,6 +5,7 @@
 // the server (`PUT` of the camera's entry without extrinsics), the per-point reprojection errors.
 
 import { el } from '../api.js';
+import { FOV_COLUMNS, FOV_ROWS } from '../viewer/cameras.js';
 import { videoProblem, videoSummary } from './video_status.js';
 
 const VIDEO_POLL_MS = 5000;
@@ -89,6 +90,19 @@ export class CamerasPanel {
     this.selected = this.selected === id && !keep ? null : id;
     this.viewer.showFov(this.selected);
     for (const tr of this.$list.children) tr.classList.toggle('selected', tr.dataset.cameraId === this.selected);
+    if (this.selected) this.fetchView(this.selected);
+  }
+
+  /** Asks the server what camera `id` sees of the map (occlusion included) on the footprint's
+   *  nodes; the height-grid footprint stays where it cannot say (no map yet, an older server). */
+  async fetchView(id) {
+    const query = `corners=true&cols=${FOV_COLUMNS + 1}&rows=${FOV_ROWS + 1}`;
+    try {
+      const view = await this.api.json(`/api/v1/cameras/${encodeURIComponent(id)}/view?${query}`);
+      if (this.selected === id) this.viewer.setFovView(id, view);
+    } catch {
+      // The approximate footprint is already drawn.
+    }
   }
 
   hover(hit) {

@@ -11,15 +11,18 @@
 //! a mesh draped over the terrain, drawn translucent with its outline (the edges used by one cell
 //! only). A downward ray that runs off the map ends on the map's edge, so a view over the boundary
 //! ends along it; rays above the horizon leave their cells out, so the footprint ends where the
-//! camera stops seeing the site.
+//! camera stops seeing the site. The height grid is coarse and knows no overhangs, so once the
+//! server's view of the camera has arrived (`GET /api/v1/cameras/{id}/view`: the same grid of
+//! pixels marched into the full map, occlusion included) its hits take the place of the grid's; the
+//! rays it does not see hit (sky, holes in the map) keep the height grid's answer.
 
 import { cameraCentre, distanceToSegment2d, pixelRayDirection, pixelToSite, vec3 } from './math.js';
 import { GeometryBuilder } from './lines.js';
 
 export const FRUSTUM_DEPTH_M = 5;
 const HOVER_PX = 8;
-const FOV_COLUMNS = 24;
-const FOV_ROWS = 18;
+export const FOV_COLUMNS = 24;
+export const FOV_ROWS = 18;
 const COLORS = {
   normal: [0.35, 0.85, 0.95, 0.95],
   hover: [1, 0.86, 0.25, 1],
@@ -101,12 +104,20 @@ export class CameraSet {
   }
 
   /** The field of view of camera `c` on the surface `grid` (a HeightGrid), as overlay geometry;
-   *  null when no ray meets the map. `reach` bounds the ray length (metres). */
-  static footprint(c, grid, reach) {
+   *  null when no ray meets the map. `reach` bounds the ray length (metres). `view`, when given, is
+   *  the server's view of the camera on the same nodes (`?corners=true&cols=FOV_COLUMNS+1&
+   *  rows=FOV_ROWS+1`): its hits are used where it has them. */
+  static footprint(c, grid, reach, view = null) {
+    const exact = viewFits(view) ? view.samples : null;
     const hits = [];
     for (let j = 0; j <= FOV_ROWS; j++) {
       const row = [];
       for (let i = 0; i <= FOV_COLUMNS; i++) {
+        const seen = exact?.[j * (FOV_COLUMNS + 1) + i];
+        if (seen?.outcome === 'hit' && Array.isArray(seen.point) && seen.point.every(finite)) {
+          row.push(seen.point);
+          continue;
+        }
         const u = -0.5 + (c.width * i) / FOV_COLUMNS, v = -0.5 + (c.height * j) / FOV_ROWS;
         const dir = pixelRayDirection(c.model, u, v);
         const t = grid.intersect(c.centre, dir, reach);
@@ -146,4 +157,9 @@ export class CameraSet {
     }
     return g.build();
   }
+}
+
+/** Whether `view` (a `/view` answer) is on the footprint's nodes. */
+function viewFits(view) {
+  return Boolean(view?.corners && view.cols === FOV_COLUMNS + 1 && view.rows === FOV_ROWS + 1 && view.samples?.length === view.cols * view.rows);
 }

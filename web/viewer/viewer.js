@@ -54,6 +54,8 @@ export class Viewer {
     this.helpers = { points: null, grid: null, timer: 0 };
     this.cameraSet = new CameraSet();
     this.fovCameraId = null;
+    /** The server's view of the FOV camera (`{cameraId, view}`), once it has arrived. */
+    this.fovView = null;
     this.objectMarkers = new ObjectMarkers();
     this.userMarkers = new UserMarkers();
     this.tool = 'navigate';
@@ -250,11 +252,22 @@ export class Viewer {
    *  footprint follows the map as finer levels arrive. */
   showFov(cameraId) {
     this.fovCameraId = cameraId ?? null;
+    if (this.fovView?.cameraId !== this.fovCameraId) this.fovView = null;
     this.cameraSet.selectedId = this.fovCameraId;
     this.rebuildCameras();
     const drawn = this.updateFov();
     this.requestRender();
     return drawn;
+  }
+
+  /** The server's view of camera `cameraId` (a `/cameras/{id}/view?corners=true` answer on the
+   *  footprint's nodes); redraws its field of view with the map's exact hits if it is shown. */
+  setFovView(cameraId, view) {
+    this.fovView = { cameraId, view };
+    if (cameraId === this.fovCameraId) {
+      this.updateFov();
+      this.requestRender();
+    }
   }
 
   rebuildCameras() {
@@ -268,7 +281,8 @@ export class Viewer {
     if (!this.gl) return false;
     const camera = this.fovCameraId === null ? null : this.cameraSet.find(this.fovCameraId);
     const grid = camera && this.heightGrid();
-    const geometry = grid && CameraSet.footprint(camera, grid, this.reach(camera.centre));
+    const view = this.fovView?.cameraId === this.fovCameraId ? this.fovView.view : null;
+    const geometry = grid && CameraSet.footprint(camera, grid, this.reach(camera.centre), view);
     if (geometry) this.fovOverlay.set(geometry);
     else this.fovOverlay.clear();
     return Boolean(geometry);
