@@ -10,7 +10,6 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::OnceLock;
 use std::time::Duration;
 
 use axum::body::Body;
@@ -18,7 +17,6 @@ use axum::http::Request;
 use common::{Backend, TestApp, json_request, request, wait_for};
 use nalgebra::{Rotation3, Vector3};
 use serde_json::{Value, json};
-use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin_tracking::calibration::pose_difference;
 use sitetwin_tracking::camera::Extrinsics;
 
@@ -28,12 +26,7 @@ const EPOCH: f64 = 1_765_000_000.0;
 const PERTURBED: &str = "cam1";
 
 fn scenario() -> &'static PathBuf {
-    static S: OnceLock<PathBuf> = OnceLock::new();
-    S.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("camera-refinement-seed1");
-        generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
-        dir
-    })
+    common::small_synthetic_site("camera-refinement-seed1")
 }
 
 /// `e` tilted by 0.5° about an oblique axis through its centre: a camera knocked on its pole, whose
@@ -85,11 +78,6 @@ async fn stream(app: &TestApp, frames: &[Value], cameras: &BTreeMap<String, Stri
     }
 }
 
-fn origin() -> Value {
-    let o = sitetwin::synth::frames::ORIGIN;
-    json!({"lat": o.lat, "lon": o.lon, "h": o.h})
-}
-
 fn camera_entries() -> Vec<Value> {
     let file: Value = serde_json::from_str(&std::fs::read_to_string(scenario().join("cameras.json")).unwrap()).unwrap();
     file["cameras"].as_array().unwrap().clone()
@@ -104,7 +92,7 @@ fn detections() -> Vec<Value> {
 /// [`PERTURBED`]: (site id, camera ids by name, true poses by name).
 async fn site_with_cameras(app: &TestApp) -> (String, BTreeMap<String, String>, BTreeMap<String, Extrinsics>) {
     let dir = scenario();
-    let site = common::site_with_uav_map(app, "refine", origin(), &dir.join("uav_utm.laz")).await;
+    let site = common::site_with_uav_map(app, "refine", common::synthetic_origin(), &dir.join("uav_utm.laz")).await;
     let mut cameras = BTreeMap::new();
     let mut truth = BTreeMap::new();
     for entry in camera_entries() {
@@ -124,7 +112,7 @@ async fn site_with_cameras(app: &TestApp) -> (String, BTreeMap<String, String>, 
 
 async fn refinement(app: &TestApp) {
     let entries = camera_entries();
-    let origin = origin();
+    let origin = common::synthetic_origin();
 
     // A site without cameras, then without a map.
     let (_, bare) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "bare", "origin": origin}))).await;

@@ -7,26 +7,14 @@
 mod common;
 
 use std::path::PathBuf;
-use std::sync::OnceLock;
 
 use common::{TestApp, json_request, request};
 use nalgebra::{Point3, Vector2};
 use serde_json::{Value, json};
-use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin_tracking::camera::CameraRecord;
 
 fn scenario() -> &'static PathBuf {
-    static S: OnceLock<PathBuf> = OnceLock::new();
-    S.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("camera-view-seed1");
-        generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
-        dir
-    })
-}
-
-fn origin() -> Value {
-    let o = sitetwin::synth::frames::ORIGIN;
-    json!({"lat": o.lat, "lon": o.lon, "h": o.h})
+    common::small_synthetic_site("camera-view-seed1")
 }
 
 fn first_camera() -> Value {
@@ -46,14 +34,14 @@ async fn views(app: &TestApp) {
     let camera = record.camera().unwrap().expect("synthetic cameras carry their true extrinsics");
 
     // A camera on a site without a map.
-    let (_, bare) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "bare", "origin": origin()}))).await;
+    let (_, bare) = app.json(json_request("POST", "/api/v1/sites", json!({"name": "bare", "origin": common::synthetic_origin()}))).await;
     let bare = bare["id"].as_str().unwrap();
     let (s, c) = app.json(json_request("POST", &format!("/api/v1/sites/{bare}/cameras"), entry.clone())).await;
     assert_eq!(s, 201, "{c}");
     refused(app, &format!("/api/v1/cameras/{}/view", c["id"].as_str().unwrap()), 409, "no map").await;
     refused(app, "/api/v1/cameras/cam_nosuchcamera00000/view", 404, "no camera").await;
 
-    let site = common::site_with_uav_map(app, "view", origin(), &scenario().join("uav_utm.laz")).await;
+    let site = common::site_with_uav_map(app, "view", common::synthetic_origin(), &scenario().join("uav_utm.laz")).await;
     let (s, c) = app.json(json_request("POST", &format!("/api/v1/sites/{site}/cameras"), entry.clone())).await;
     assert_eq!(s, 201, "{c}");
     let cam = c["id"].as_str().unwrap().to_string();

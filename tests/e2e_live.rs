@@ -9,14 +9,12 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::OnceLock;
 use std::time::Duration;
 
 use common::ws::{Client, collect, connect, next_json, serve};
 use common::{Backend, TestApp, json_request, post_detections, request, upload_request, wait_for};
 use futures_util::StreamExt;
 use serde_json::{Value, json};
-use sitetwin::synth::{Scale, SynthConfig, generate};
 use sitetwin_tracking::io::objects::{self, FusedObject, ObjectsLine};
 use sitetwin_tracking::metrics3d::{Eval3dConfig, evaluate};
 use tokio_tungstenite::tungstenite::Message;
@@ -25,12 +23,7 @@ use tokio_tungstenite::tungstenite::Message;
 const EPOCH: f64 = 1_765_000_000.0;
 
 fn scenario() -> &'static PathBuf {
-    static S: OnceLock<PathBuf> = OnceLock::new();
-    S.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("e2e-live-seed1");
-        generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
-        dir
-    })
+    common::small_synthetic_site("e2e-live-seed1")
 }
 
 /// Reads a registration's events websocket to its close: (progress events seen, final state).

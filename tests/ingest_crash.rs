@@ -9,25 +9,18 @@ use std::collections::BTreeSet;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use common::ws::{Client, connect, next_json};
 use common::{Backend, TestApp, json_request, request, upload_request};
 use futures_util::SinkExt;
 use serde_json::{Value, json};
-use sitetwin::synth::{Scale, SynthConfig, generate};
 use tokio_tungstenite::tungstenite::Message;
 
 const EPOCH: f64 = 1_765_000_000.0;
 
 fn scenario() -> &'static PathBuf {
-    static S: OnceLock<PathBuf> = OnceLock::new();
-    S.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("ingest-crash-seed1");
-        generate(&SynthConfig::for_scale(Scale::Small), &dir, true).expect("generate");
-        dir
-    })
+    common::small_synthetic_site("ingest-crash-seed1")
 }
 
 fn free_port() -> u16 {

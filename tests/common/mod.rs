@@ -216,6 +216,23 @@ pub fn shared_data() -> Option<PathBuf> {
     }
 }
 
+/// The small synthetic site (seed 1, its default noise), generated once per test binary into
+/// `CARGO_TARGET_TMPDIR/{name}`; each binary passes its own name, so binaries run in parallel.
+pub fn small_synthetic_site(name: &str) -> &'static PathBuf {
+    static SITE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SITE.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+        sitetwin::synth::generate(&sitetwin::synth::SynthConfig::for_scale(sitetwin::synth::Scale::Small), &dir, true).expect("generate");
+        dir
+    })
+}
+
+/// The synthetic sites' origin, as `POST /api/v1/sites` takes it.
+pub fn synthetic_origin() -> serde_json::Value {
+    let o = sitetwin::synth::frames::ORIGIN;
+    serde_json::json!({"lat": o.lat, "lon": o.lon, "h": o.h})
+}
+
 /// A site named `name` at `origin` (`{"lat","lon","h"}`) whose map is the UAV cloud `uav` (placed
 /// by its CRS), once its first map version is built; returns its id.
 pub async fn site_with_uav_map(app: &TestApp, name: &str, origin: serde_json::Value, uav: &Path) -> String {
