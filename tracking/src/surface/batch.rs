@@ -22,7 +22,8 @@ use rayon::prelude::*;
 use super::{RayOutcome, SurfaceMap};
 
 /// Side (metres) of the cells the landing points are ordered by: rays landing in one cell share
-/// most of their bricks (0.8 m) and plane cells (0.2 m); 0.2–1 m cells measure alike.
+/// most of their bricks (0.8 m) and plane cells (0.2 m); 0.25 m and 1 m cells measured the same
+/// within the bench's run-to-run noise (±10 %).
 const LANDING_CELL: f64 = 0.5;
 /// Below this many rays a batch is marched in the caller's order: too few to share a cache.
 const MIN_SORTED: usize = 64;
