@@ -26,6 +26,9 @@ const MAX_PER_AXIS: u32 = 256;
 const MAX_SAMPLES: u32 = 256 * 256;
 /// A hit this close to the terrain model's height (metres) is ground.
 const GROUND_BAND: f64 = 0.3;
+/// Views marched at once; more wait their turn. A view of the largest grid takes both cores for
+/// tens of milliseconds, and a burst of them must not starve the live pipeline's foot rays.
+static MARCHING: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(1);
 
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new().routes(routes!(camera_view))
@@ -114,6 +117,7 @@ async fn camera_view(
     let camera = row.camera();
     let map = surface.surface.clone();
     let (width, height) = (row.record.width as f64, row.record.height as f64);
+    let _turn = MARCHING.acquire().await.map_err(ApiError::internal)?;
     let samples = tokio::task::spawn_blocking(move || {
         // Pixel centres are at integers: the image spans [−0.5, side − 0.5] on each axis.
         let at =
