@@ -115,6 +115,7 @@ async fn camera_view(
         ApiError::conflict(format!("site `{}` has no map yet: upload its clouds and build one (POST /api/v1/sites/{}/map)", row.site_id, row.site_id))
     })?;
     let camera = row.camera();
+    let centre = camera.centre();
     let map = surface.surface.clone();
     let (width, height) = (row.record.width as f64, row.record.height as f64);
     let _turn = MARCHING.acquire().await.map_err(ApiError::internal)?;
@@ -133,7 +134,6 @@ async fn camera_view(
     .map_err(|e| ApiError::internal(format!("marching the view crashed: {e}")))?;
     let hits = samples.iter().filter(|s| s.point.is_some()).count();
     let ground_hits = samples.iter().filter(|s| s.ground == Some(true)).count();
-    let centre = row.camera().centre();
     Ok(axum::Json(CameraView {
         camera_id: row.id,
         map_version: surface.version,
