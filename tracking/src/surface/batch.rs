@@ -2,16 +2,16 @@
 //!
 //! One march reads a handful of places in a structure of 100+ MB on a paper-scale map (the brick
 //! index, a brick, its points, a plane), and in a random order each of them is a cache miss: the
-//! march is bound by memory latency more than by arithmetic (about 180 k random rays per
-//! CPU-second there, against 2.5 times that when each ray finds its data cached). Rays that leave one camera
-//! in nearly the same direction, or that land near each other from different cameras, read the same
-//! bricks, points and planes near where they land. So a batch — a camera's depth image, a coverage
+//! march is bound by memory latency more than by arithmetic (240–280 k random rays per
+//! CPU-second there on a quiet machine, against about twice that when each ray finds its data
+//! cached). Rays that leave one camera in nearly the same direction, or that land near each other
+//! from different cameras, read the same bricks, points and planes near where they land. So a batch — a camera's depth image, a coverage
 //! map, a frame's foot rays from every camera — is marched sorted by roughly where each ray lands
 //! (where it comes down to the ground under its origin), along a Z-order curve of 0.5 m cells, and
 //! each thread takes a contiguous run of that order: the next ray mostly finds its bricks already
 //! cached. This is ray reordering as renderers do it (Pharr et al. 1997, "Rendering complex
-//! scenes with memory-coherent ray tracing"); keys, sort and scatter cost about a tenth of the
-//! march.
+//! scenes with memory-coherent ray tracing"); the keys, the sort and the two gathers cost about a
+//! tenth of the march.
 //!
 //! Each ray is marched by [`SurfaceMap::march`] itself, so a batch returns exactly what marching
 //! its rays one by one returns, in the caller's order.
@@ -31,7 +31,7 @@ const MIN_SORTED: usize = 64;
 impl SurfaceMap {
     /// Marches every `(origin, direction)` ray (see [`SurfaceMap::march`]) on the current rayon
     /// pool, and returns their outcomes in the order given: the same outcomes as marching them one
-    /// by one, several times faster for large batches of coherent rays (see [`super::batch`]).
+    /// by one, about twice as fast for large batches of coherent rays (see [`super::batch`]).
     pub fn march_batch(&self, rays: &[(Point3<f64>, Vector3<f64>)]) -> Vec<RayOutcome> {
         if rays.len() < MIN_SORTED {
             return rays.iter().map(|(o, d)| self.march(o, d)).collect();
@@ -48,8 +48,7 @@ impl SurfaceMap {
         for (k, &(_, i)) in order.iter().enumerate() {
             rank[i as usize] = k as u32;
         }
-        let out = rank.par_iter().map(|&k| sorted[k as usize]).collect();
-        out
+        rank.par_iter().map(|&k| sorted[k as usize]).collect()
     }
 
     /// Roughly where the ray lands: where it comes down to the ground height under its origin

@@ -13,7 +13,7 @@
 //!   tests and as the benchmark's baseline.
 //!
 //! [`SurfaceMap::march_batch`] marches many rays at once in an order that keeps neighbouring rays
-//! together, so that they share cached bricks ([`batch`]): the same outcomes, several times faster.
+//! together, so that they share cached bricks ([`batch`]): the same outcomes, about twice as fast.
 //!
 //! It also holds the terrain model ([`dtm`]) behind [`SurfaceMap::ground_height`], so the 3D
 //! stage can tell a hit on the ground from one on a truck roof, and the local normals behind
