@@ -53,8 +53,37 @@ test('the footprint lies on the height grid, and takes the server view hits wher
   assert.ok(z.some((v) => Math.abs(v - 2) < 1e-6), 'the roof hits are used');
   assert.ok(z.some((v) => Math.abs(v) < 0.01), 'the rays the server did not see hit keep the height grid');
 
-  // A view on other nodes (or a cell-centre grid) is not mixed in.
-  for (const other of [{ ...view, corners: false }, { ...view, cols: cols - 1, samples: samples.slice(0, (cols - 1) * rows) }]) {
+  // The server's centre may differ from the drawn camera's by rounding only.
+  const same = CameraSet.footprint(c, grid, 100, { ...view, centre: [30.0004, 30, 20] });
+  assert.deepEqual(heights(same), z, 'a view from the same centre is used');
+
+  // A view on other nodes (or a cell-centre grid), or one marched from another pose (before a
+  // recalibration), is not mixed in.
+  const others = [
+    { ...view, corners: false },
+    { ...view, cols: cols - 1, samples: samples.slice(0, (cols - 1) * rows) },
+    { ...view, centre: [30, 31, 20] },
+    { ...view, centre: [30, 30, null] },
+  ];
+  for (const other of others) {
     assert.deepEqual(heights(CameraSet.footprint(c, grid, 100, other)), heights(approximate));
   }
+});
+
+test('a new map version makes the shown view stale and is announced, so the panel asks again', async () => {
+  const { Viewer } = await import('../../web/viewer/viewer.js');
+  const viewer = new Viewer({ getContext: () => null }); // no WebGL: the viewer keeps its state only
+  const announced = [];
+  viewer.on('mapversion', ({ version }) => announced.push(version));
+  const index = (version) => ({ version, levels: [{ level: 0, points: 1 }], min: [0, 0, 0], max: [1, 1, 1] });
+  const level = async () => new ArrayBuffer(0);
+
+  await viewer.loadMap(index(3), level);
+  assert.ok(viewer.viewIsCurrent({ map_version: 3 }), 'a view of the drawn version is current');
+  assert.ok(!viewer.viewIsCurrent({ map_version: 2 }), 'a view of an older version is not');
+  assert.ok(viewer.viewIsCurrent({}), "an older server's view, with no version, is taken as is");
+  await viewer.loadMap(index(3), level);
+  await viewer.loadMap(index(4), level);
+  assert.deepEqual(announced, [3, 4], 'each new version is announced once, a reload of the same one is not');
+  assert.ok(!viewer.viewIsCurrent({ map_version: 3 }));
 });

@@ -31,6 +31,8 @@ export class CamerasPanel {
     viewer.on('cameraclick', ({ camera }) => this.select(camera.id));
     viewer.on('camerahover', (hit) => this.hover(hit));
     viewer.on('pick', ({ position }) => this.picked(position));
+    // The view the footprint shows is of one map version: a new map needs a new view.
+    viewer.on('mapversion', () => { if (this.selected) this.fetchView(this.selected); });
     document.getElementById('calib-add').addEventListener('click', () => this.addRow({ pixel: ['', ''], site: ['', '', ''] }));
     document.getElementById('calib-run').addEventListener('click', () => this.calibrate().catch((e) => this.calibFailed(e.message)));
     document.getElementById('calib-close').addEventListener('click', () => this.closeCalibration());
@@ -71,6 +73,8 @@ export class CamerasPanel {
         el('td', {}, c.name), el('td', {}, `${c.entry.width}×${c.entry.height}`), el('td', {}, rmseText(c)), video, el('td', {}, calibrate));
     }));
     this.refreshVideo();
+    // A recalibrated camera sees another part of the map: its shown view is stale.
+    if (this.selected) this.fetchView(this.selected);
   }
 
   /** Reads each video camera's feed; a failed read shows `?` and tries again at the next poll. */

@@ -108,7 +108,7 @@ export class CameraSet {
    *  the server's view of the camera on the same nodes (`?corners=true&cols=FOV_COLUMNS+1&
    *  rows=FOV_ROWS+1`): its hits are used where it has them. */
   static footprint(c, grid, reach, view = null) {
-    const exact = viewFits(view) ? view.samples : null;
+    const exact = viewFits(view, c) ? view.samples : null;
     const hits = [];
     for (let j = 0; j <= FOV_ROWS; j++) {
       const row = [];
@@ -159,7 +159,15 @@ export class CameraSet {
   }
 }
 
-/** Whether `view` (a `/view` answer) is on the footprint's nodes. */
-function viewFits(view) {
-  return Boolean(view?.corners && view.cols === FOV_COLUMNS + 1 && view.rows === FOV_ROWS + 1 && view.samples?.length === view.cols * view.rows);
+/** Whether `view` (a `/view` answer) is on the footprint's nodes, and was marched from where
+ *  camera `c` now stands: a view of the camera before it was recalibrated is stale. */
+function viewFits(view, c) {
+  const nodes = Boolean(view?.corners && view.cols === FOV_COLUMNS + 1 && view.rows === FOV_ROWS + 1 && view.samples?.length === view.cols * view.rows);
+  const centre = view?.centre;
+  const here = !Array.isArray(centre) || (centre.length === 3 && centre.every(finite) && vec3.distance(centre, c.centre) <= VIEW_CENTRE_TOLERANCE);
+  return nodes && here;
 }
+
+/** How far (metres) the view's camera centre may be from the drawn camera's for the view to
+ *  count as the same pose: rounding, not a recalibration. */
+const VIEW_CENTRE_TOLERANCE = 1e-3;

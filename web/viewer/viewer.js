@@ -31,7 +31,7 @@ const PICK_TOLERANCE_PX = 6;
 const SCALE_BAR_MAX_PX = 120;
 const HELPERS_DELAY_MS = 250;
 const TOOLS = ['navigate', 'measure', 'pick'];
-const EVENTS = ['camerahover', 'cameraclick', 'measure', 'pick', 'frame'];
+const EVENTS = ['camerahover', 'cameraclick', 'measure', 'pick', 'frame', 'mapversion'];
 const MEASURE_COLOR = [1, 0.35, 0.3, 1];
 
 const isBox = (b) => Array.isArray(b) && b.length === 3 && b.every(Number.isFinite);
@@ -118,8 +118,8 @@ export class Viewer {
 
   // ---- events -------------------------------------------------------------------------------
 
-  /** Subscribes `fn` to `event` (camerahover, cameraclick, measure, pick, frame); returns a function
-   *  that unsubscribes. */
+  /** Subscribes `fn` to `event` (camerahover, cameraclick, measure, pick, frame; mapversion when a
+   *  map of another version starts loading); returns a function that unsubscribes. */
   on(event, fn) {
     if (!this.listeners[event]) throw new Error(`unknown viewer event \`${event}\`; known: ${EVENTS.join(', ')}`);
     this.listeners[event].add(fn);
@@ -151,7 +151,14 @@ export class Viewer {
     const levels = index.levels.filter((l) => Number.isInteger(l?.level)).sort((a, b) => a.level - b.level);
     const chosen = levels.filter((l, i) => i === 0 || !(l.points > pointBudget));
     const generation = ++this.mapGeneration;
+    const newVersion = index.version !== this.index?.version;
     this.index = index;
+    if (newVersion) {
+      // A view of the previous map is stale: the footprint falls back to the height grid until
+      // whoever asked for it (the cameras panel, on `mapversion`) has the new map's view.
+      this.updateFov();
+      this.emit('mapversion', { version: index.version });
+    }
     this.levelsLoaded = 0;
     if (!this.gl) return { levels: 0, points: 0, drawnLevel: -1 };
     // The previous map (an older version) stays on screen until this one's first level arrives.
@@ -270,6 +277,12 @@ export class Viewer {
     }
   }
 
+  /** Whether a `/view` answer was marched into the map drawn now (an older server's answer, with
+   *  no version, is taken as current). */
+  viewIsCurrent(view) {
+    return view?.map_version === undefined || view.map_version === this.index?.version;
+  }
+
   rebuildCameras() {
     if (!this.gl) return;
     const { geometry, labels } = this.cameraSet.build();
@@ -281,7 +294,7 @@ export class Viewer {
     if (!this.gl) return false;
     const camera = this.fovCameraId === null ? null : this.cameraSet.find(this.fovCameraId);
     const grid = camera && this.heightGrid();
-    const view = this.fovView?.cameraId === this.fovCameraId ? this.fovView.view : null;
+    const view = this.fovView?.cameraId === this.fovCameraId && this.viewIsCurrent(this.fovView.view) ? this.fovView.view : null;
     const geometry = grid && CameraSet.footprint(camera, grid, this.reach(camera.centre), view);
     if (geometry) this.fovOverlay.set(geometry);
     else this.fovOverlay.clear();
