@@ -131,6 +131,9 @@ def main():
     ap.add_argument("--data", required=True)
     ap.add_argument("--quick", action="store_true", help="skip the 0.1 m-voxel SERC run")
     ap.add_argument("--only", action="append", help="NAME:VOXEL, repeatable: run just these")
+    ap.add_argument("--start", action="append", choices=["identity", "perturbed"],
+                    help="repeatable: run just these starts (default both); a pair whose truth is not rigid, such as the "
+                         "synthetic site's georeferenced TLS → UAV, has no meaningful perturbed start")
     a = ap.parse_args()
     runs = [("kitti_velodyne", 0.5), ("3dmatch_indoor", 0.05), ("bunny", 0.005), ("serc_als_to_uls", 0.5)]
     if not a.quick:
@@ -148,7 +151,8 @@ def main():
         src, tgt = load(sp), load(tp)
         gt = np.loadtxt(os.path.join(d, "gt_source_to_target.txt"))
         c = src.mean(axis=0)
-        for label, init in [("identity", None), ("perturbed", perturbed_start(gt, src, 10.0, 2.0, (3.0, -4.0, 0.0)))]:
+        starts = [("identity", None), ("perturbed", perturbed_start(gt, src, 10.0, 2.0, (3.0, -4.0, 0.0)))]
+        for label, init in [(label, init) for label, init in starts if not a.start or label in a.start]:
             moved = src if init is None else (init[:3, :3] @ src.T).T + init[:3, 3]
             t_o3d, time_o3d = open3d_pipeline(moved, tgt, v)
             if init is not None:

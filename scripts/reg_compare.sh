@@ -4,6 +4,8 @@
 # and per-stage time ratios. Not part of CI (it installs Open3D and takes minutes).
 #
 #   scripts/reg_compare.sh [--quick]      (--quick skips the 0.1 m-voxel SERC run)
+#   scripts/reg_compare.sh --only NAME:VOXEL [--start identity]   (one pair, one start; NAME is a
+#       folder under DATA/registration/ with source.{ply,laz}, target.* and gt_source_to_target.txt)
 #   SITETWIN_BIN=/path/to/sitetwin scripts/reg_compare.sh   (use a prebuilt binary)
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
