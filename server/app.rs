@@ -59,7 +59,7 @@ pub async fn build_state(config: ServerConfig) -> Result<AppState, String> {
         refiner.spawn_periodic(every);
         tracing::info!(every_s = every.as_secs(), "refining the cameras' extrinsics periodically");
     }
-    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations, vision, refiner })
+    Ok(AppState { db, files, config: Arc::new(config), metrics, jobs, changes, live, objects, ingest, maps, registrations, vision, refiner, views: Default::default() })
 }
 
 /// The detector (its models loaded off the executor: they may be large) and a feed for every stored

@@ -7,10 +7,14 @@
 //! on it. The grid's rays go in one [`SurfaceMap::march_batch`] on the blocking pool, which orders
 //! them by where they land, so a fine grid costs milliseconds.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use axum::extract::State;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use sitetwin_tracking::surface::{RayOutcome, SurfaceMap};
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -26,9 +30,54 @@ const MAX_PER_AXIS: u32 = 256;
 const MAX_SAMPLES: u32 = 256 * 256;
 /// A hit this close to the terrain model's height (metres) is ground.
 const GROUND_BAND: f64 = 0.3;
-/// Views marched at once; more wait their turn. A view of the largest grid takes both cores for
-/// tens of milliseconds, and a burst of them must not starve the live pipeline's foot rays.
-static MARCHING: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(1);
+/// Most views in line at once: one marching, the rest waiting their turn. A view of the largest
+/// grid takes both cores for tens of milliseconds (65 ms on the paper map), so the last in line
+/// waits about half a second; past that a request is refused with 503 and `Retry-After`, rather
+/// than a burst of viewers queueing without bound.
+const MAX_IN_LINE: usize = 8;
+
+/// Whose turn it is to march a view (see [`MAX_IN_LINE`]). Views go one at a time: a burst of them
+/// must not starve the live pipeline's foot rays, which march on the same cores.
+#[derive(Clone)]
+pub struct ViewTurns {
+    marching: Arc<Semaphore>,
+    in_line: Arc<AtomicUsize>,
+}
+
+impl Default for ViewTurns {
+    fn default() -> Self {
+        ViewTurns { marching: Arc::new(Semaphore::new(1)), in_line: Arc::new(AtomicUsize::new(0)) }
+    }
+}
+
+/// A view's place in line, then its turn to march; it gives both up when dropped, which is when
+/// the march ends (it moves into the blocking task), not when the client leaves.
+struct Turn {
+    _place: Place,
+    _marching: OwnedSemaphorePermit,
+}
+
+/// One of the [`MAX_IN_LINE`] places.
+struct Place(Arc<AtomicUsize>);
+
+impl Drop for Place {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+impl ViewTurns {
+    /// Waits for this view's turn; refused at once (503) when the line is full.
+    async fn take(&self) -> Result<Turn, ApiError> {
+        let ahead = self.in_line.fetch_add(1, Ordering::AcqRel);
+        let place = Place(self.in_line.clone());
+        if ahead >= MAX_IN_LINE {
+            return Err(ApiError::busy(format!("{ahead} camera views are already being marched or waiting; try again in a second")));
+        }
+        let marching = self.marching.clone().acquire_owned().await.map_err(ApiError::internal)?;
+        Ok(Turn { _place: place, _marching: marching })
+    }
+}
 
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new().routes(routes!(camera_view))
@@ -91,11 +140,12 @@ pub struct CameraView {
 }
 
 /// What a camera sees of the site's current map: a grid of its pixels marched into the map, with
-/// the point each one sees and whether it is ground. A 409 when the site has no map yet.
+/// the point each one sees and whether it is ground. A 409 when the site has no map yet; a 503
+/// (with `Retry-After`) when 8 views are already marching or waiting.
 #[utoipa::path(get, path = "/api/v1/cameras/{cid}/view", tag = "cameras",
     params(("cid" = String, Path, description = "camera id"), ViewParams),
     responses((status = 200, body = CameraView), (status = 400, body = Problem), (status = 404, body = Problem),
-        (status = 409, body = Problem)))]
+        (status = 409, body = Problem), (status = 503, body = Problem)))]
 async fn camera_view(
     _auth: Authorized<Viewer>,
     State(state): State<AppState>,
@@ -118,8 +168,9 @@ async fn camera_view(
     let centre = camera.centre();
     let map = surface.surface.clone();
     let (width, height) = (row.record.width as f64, row.record.height as f64);
-    let _turn = MARCHING.acquire().await.map_err(ApiError::internal)?;
+    let turn = state.views.take().await?;
     let samples = tokio::task::spawn_blocking(move || {
+        let _turn = turn;
         // Pixel centres are at integers: the image spans [−0.5, side − 0.5] on each axis.
         let at =
             |k: u32, n: u32, side: f64| if corners { -0.5 + side * k as f64 / (n - 1) as f64 } else { -0.5 + side * (k as f64 + 0.5) / n as f64 };
@@ -163,4 +214,44 @@ fn sample(map: &SurfaceMap, p: &Vector2<f64>, outcome: Option<RayOutcome>) -> Vi
         Some(RayOutcome::StartsOutside) => "outside",
     };
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    async fn in_line_reaches(turns: &ViewTurns, n: usize) {
+        while turns.in_line.load(Ordering::Acquire) != n {
+            tokio::task::yield_now().await;
+        }
+    }
+
+    #[tokio::test]
+    async fn views_march_one_at_a_time_and_a_full_line_is_refused() {
+        let turns = ViewTurns::default();
+        let first = turns.take().await.expect("an empty line gives a turn at once");
+        let mut waiting: Vec<_> = (1..MAX_IN_LINE)
+            .map(|_| {
+                let turns = turns.clone();
+                tokio::spawn(async move { turns.take().await.map(drop) })
+            })
+            .collect();
+        in_line_reaches(&turns, MAX_IN_LINE).await;
+        assert_eq!(turns.marching.available_permits(), 0, "the others wait while one marches");
+
+        let refused = turns.take().await.err().expect("a full line refuses");
+        assert_eq!(refused.status(), axum::http::StatusCode::SERVICE_UNAVAILABLE);
+        assert_eq!(turns.in_line.load(Ordering::Acquire), MAX_IN_LINE, "the refused request takes no place");
+
+        // A client that leaves while waiting gives its place up.
+        waiting.pop().expect("waiting views").abort();
+        in_line_reaches(&turns, MAX_IN_LINE - 1).await;
+
+        drop(first);
+        for view in waiting {
+            view.await.expect("task").expect("each waiting view gets its turn");
+        }
+        assert_eq!(turns.in_line.load(Ordering::Acquire), 0);
+        assert_eq!(turns.marching.available_permits(), 1);
+    }
 }

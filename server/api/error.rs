@@ -84,6 +84,12 @@ impl ApiError {
         Self::new(StatusCode::SERVICE_UNAVAILABLE, "not-configured", detail)
     }
 
+    /// 503: the server is busy with requests like this one; the client should retry shortly
+    /// (the answer carries `Retry-After: 1`).
+    pub fn busy(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::SERVICE_UNAVAILABLE, "busy", detail)
+    }
+
     /// The status code.
     pub fn status(&self) -> StatusCode {
         self.status
@@ -113,6 +119,9 @@ impl IntoResponse for ApiError {
         let json = serde_json::to_vec(&body).unwrap_or_default();
         let mut response = (self.status, json).into_response();
         response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+        if self.slug == "busy" {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        }
         if self.status == StatusCode::UNAUTHORIZED {
             response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
         }

@@ -31,6 +31,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 
+pub use camera_view::ViewTurns;
 use crate::config::ServerConfig;
 use crate::files::DataDir;
 use crate::jobs::Jobs;
@@ -66,6 +67,8 @@ pub struct AppState {
     pub vision: Arc<crate::vision::Vision>,
     /// Refinement of the cameras' poses from the people they saw together.
     pub refiner: Arc<crate::twin::refine::CameraRefiner>,
+    /// The line of camera views waiting to be marched into the map.
+    pub views: ViewTurns,
 }
 
 #[derive(OpenApi)]
