@@ -24,8 +24,7 @@
 //! [`super::feature_prune`] instead, which computes the same distances only where a lower bound in
 //! a principal-component frame cannot rule them out, and returns the same lists. The rule is by
 //! the number of pairs, [`PRUNE_MIN_PAIRS`]: below it the brute force's few large GEMMs beat the
-//! pruned search's many small ones plus its frame and partitions (3DMatch, 3.8 k × 4.9 k: 0.088 s
-//! brute force, 0.114 s pruned).
+//! pruned search's many small ones plus its frame and partitions (measured sizes there).
 
 use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
@@ -47,11 +46,23 @@ const MIN_TILE: usize = 256;
 pub type Nearest = Vec<(usize, f32)>;
 
 /// Fewest query × reference pairs for which [`super::feature_prune`]'s pruned search replaces the
-/// brute force (both are exact and give the same lists). Measured on a loaded two-core machine:
-/// 3DMatch at 5 cm (1.9·10⁷ pairs) 0.088 s brute force, 0.114 s pruned; the synthetic TLS station
-/// at 0.1 m (2.2·10¹⁰ pairs) 150 CPU s brute force, 56 pruned. In between it is untested: 2³¹
-/// keeps SERC at 0.1 m (1.8·10⁹ pairs) on the brute force it was tuned with.
-const PRUNE_MIN_PAIRS: usize = 1 << 31;
+/// brute force (both are exact and give the same lists). Wall seconds of one-pass mutual matching
+/// (`examples/bench_match`, ungated, median of 5, idle two-core machine), brute force → pruned:
+///
+/// | pair, voxel | pairs | brute force | pruned |
+/// |---|---|---|---|
+/// | KITTI 0.5 m / 0.2 m | 7.3·10⁶ / 6.5·10⁷ | 0.009 / 0.066 | 0.021 / 0.070 |
+/// | 3DMatch 5 cm | 1.9·10⁷ | 0.023 | 0.025 |
+/// | synthetic TLS station 0.7 m | 4.4·10⁸ | 0.42 | 0.44 |
+/// | SERC 0.5 / 0.3 / 0.2 m | 1.6·10⁸ / 4.9·10⁸ / 9.8·10⁸ | 0.17 / 0.47 / 0.71 | 0.27 / 0.70 / 1.46 |
+/// | synthetic TLS station 0.5 m | 1.2·10⁹ | 2.36 | 0.78 |
+/// | SERC 0.1 m | 1.8·10⁹ | 3.08 | 1.52 |
+/// | synthetic TLS station 0.1 m | 2.2·10¹⁰ | 150 CPU s (loaded) | 10.3 |
+///
+/// How well the bounds prune depends on how the descriptors spread, not on the count alone (SERC
+/// at 0.2 m prunes badly), but every set of 10⁹ pairs or fewer measured is as fast or faster by
+/// brute force, and every larger one 2–3× faster pruned; 2³⁰ lies between.
+const PRUNE_MIN_PAIRS: usize = 1 << 30;
 
 /// Whether the pruned search is used for `n` queries and `m` references.
 fn pruned(n: usize, m: usize) -> bool {
