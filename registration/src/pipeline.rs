@@ -97,6 +97,10 @@ pub struct Settings {
     pub min_conditioning: f64,
     /// Random seed of RANSAC (default 0).
     pub seed: u64,
+    /// Descriptor pairs (source × target points after downsampling) from which the global stage
+    /// runs at the coarse voxel first, and at the requested one only if that fails (default
+    /// [`COARSE_FIRST_PAIRS`]; `None`: always at the requested voxel first). See [`align`].
+    pub coarse_first_pairs: Option<usize>,
 }
 
 impl Default for Settings {
@@ -120,6 +124,7 @@ impl Default for Settings {
             min_fitness: 0.2,
             min_conditioning: 1e-3,
             seed: 0,
+            coarse_first_pairs: Some(COARSE_FIRST_PAIRS),
         }
     }
 }
@@ -317,38 +322,71 @@ pub const MIN_DOWNSAMPLED: usize = 10;
 /// and leaves), and its answer refined by ICP at the requested voxel; if that refinement does not
 /// converge, the coarse answer is returned (its `voxel` says which). The fallback's answer is kept
 /// only if it converges and respects the prior; its stages are appended to the stage list.
+///
+/// **Coarse first for very large clouds.** When the downsampled clouds give at least
+/// [`Settings::coarse_first_pairs`] descriptor pairs, the order is reversed: the coarse global stage,
+/// which costs a fraction of the fine one, runs first and its answer is refined at the requested
+/// voxel as above; only if it does not converge does the global stage run at the requested voxel.
+/// The fine stage's matching grows with the product of the clouds' sizes (10 s of the 13 s of a
+/// TLS station at 0.1 m), and at those sizes its features are the least distinctive: on the
+/// synthetic station none of its 6 513 mutual matches is true, and the answer came from the
+/// fallback anyway.
 pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, progress: Progress<'_>) -> Result<RegistrationResult> {
-    let first = align_once(source, target, settings, progress)?;
+    let first = match align_once(source, target, settings, settings.coarse_first_pairs, progress)? {
+        Once::Done(first) => first,
+        Once::Large { voxel, stages } => {
+            if let Some(kept) = coarse_to_fine(source, target, settings, voxel, stages.clone())? {
+                return Ok(kept);
+            }
+            // The coarse stage found nothing it could trust: the fine global stage after all.
+            let Once::Done(mut fine) = align_once(source, target, settings, None, &mut |_, _| {})? else {
+                unreachable!("align_once defers the global stage only when asked to")
+            };
+            fine.stages = stages.into_iter().chain(fine.stages).collect();
+            return Ok(fine);
+        }
+    };
     if first.convergence.is_converged() || !settings.global {
         return Ok(first);
     }
-    let coarse_voxel = first.voxel * COARSE_FACTOR;
-    let coarse_settings = Settings { voxel: VoxelSize::Fixed(coarse_voxel), ..settings.clone() };
-    let Ok(coarse) = align_once(source, target, &coarse_settings, &mut |_, _| {}) else { return Ok(first) };
-    if !coarse.convergence.is_converged() {
-        return Ok(first);
-    }
+    let stages = first.stages.clone();
+    Ok(coarse_to_fine(source, target, settings, first.voxel, stages)?.unwrap_or(first))
+}
+
+/// The global stage at [`COARSE_FACTOR`] × `voxel`, refined by ICP at `voxel`, with the stages run
+/// so far (`stages`) first in its stage list; `None` when it does not converge within the prior.
+fn coarse_to_fine(
+    source: &[Point3<f64>],
+    target: &[Point3<f64>],
+    settings: &Settings,
+    voxel: f64,
+    mut stages: Vec<StageReport>,
+) -> Result<Option<RegistrationResult>> {
+    let coarse_settings = Settings { voxel: VoxelSize::Fixed(voxel * COARSE_FACTOR), coarse_first_pairs: None, ..settings.clone() };
+    let coarse = match align_once(source, target, &coarse_settings, None, &mut |_, _| {}) {
+        Ok(Once::Done(coarse)) if coarse.convergence.is_converged() => coarse,
+        _ => return Ok(None),
+    };
     let fine_settings = Settings {
-        voxel: VoxelSize::Fixed(first.voxel),
+        voxel: VoxelSize::Fixed(voxel),
         init: coarse.transform,
         prior: Prior::default(),
         global: false,
         ..settings.clone()
     };
     // The user's prior, checked in target coordinates: correction = T · init⁻¹ about init·centroid.
-    let Some(init_inv) = settings.init.try_inverse() else { return Ok(first) };
+    let Some(init_inv) = settings.init.try_inverse() else { return Ok(None) };
     let c = transform_point(&settings.init, &centroid(source));
     let admitted = |t: &Matrix4<f64>| settings.prior.admits(&(t * init_inv), &c);
     if !admitted(&coarse.transform) {
-        return Ok(first);
+        return Ok(None);
     }
-    let mut stages = first.stages;
     stages.extend(coarse.stages.iter().map(|s| StageReport { name: coarse_name(s.name), ..s.clone() }));
     // Refine at the requested voxel; if that does not converge (data noisier than the fine voxel:
     // SERC's airborne-vs-drone pair fits only 15 % of points within 0.1 m even at the ground truth),
     // the coarse answer stands, reported at its own voxel.
-    let mut kept = match align_once(source, target, &fine_settings, &mut |_, _| {}) {
-        Ok(fine) if fine.convergence.is_converged() && admitted(&fine.transform) => {
+    let mut kept = match align_once(source, target, &fine_settings, None, &mut |_, _| {}) {
+        Ok(Once::Done(fine)) if fine.convergence.is_converged() && admitted(&fine.transform) => {
             stages.extend(fine.stages.iter().cloned());
             RegistrationResult { global: coarse.global.clone(), ..fine }
         }
@@ -356,7 +394,20 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
     };
     kept.stages = stages;
     kept.icp_start = "coarse";
-    Ok(kept)
+    Ok(Some(kept))
+}
+
+/// Default of [`Settings::coarse_first_pairs`]: 2³³ (8.6·10⁹) descriptor pairs, several seconds of
+/// exact matching on two cores (the synthetic TLS station at 0.1 m: 2.2·10¹⁰ pairs, 10 s). Below
+/// it (SERC at 0.1 m: 1.8·10⁹ pairs, 1.5 s) trying the requested voxel first costs little.
+pub const COARSE_FIRST_PAIRS: usize = 1 << 33;
+
+/// What one pass of the pipeline ended with.
+enum Once {
+    Done(RegistrationResult),
+    /// The global stage was not run: the downsampled clouds at `voxel` reached the pair count it
+    /// was told to defer at. `stages` are those run (prepare, voxel).
+    Large { voxel: f64, stages: Vec<StageReport> },
 }
 
 /// How much coarser the fallback's voxel is.
@@ -378,7 +429,9 @@ fn coarse_name(name: &'static str) -> &'static str {
     }
 }
 
-fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, progress: Progress<'_>) -> Result<RegistrationResult> {
+/// One pass of the stages; with `defer_from`, stops after downsampling when the global stage would
+/// match at least that many descriptor pairs ([`Once::Large`]).
+fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings, defer_from: Option<usize>, progress: Progress<'_>) -> Result<Once> {
     settings.validate()?;
     let mut stages = Vec::new();
     let mut clock = Instant::now();
@@ -414,6 +467,9 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         }
     }
     lap("voxel", [src_down.len(), dst_down.len()], &mut stages);
+    if settings.global && defer_from.is_some_and(|pairs| src_down.len().saturating_mul(dst_down.len()) >= pairs) {
+        return Ok(Once::Large { voxel, stages });
+    }
 
     let dst_down_tree = KdTree::new(&dst_down);
     let np = NormalParams { radius: settings.normal_radius_voxels * voxel, max_nn: 30, orientation: Orientation::AboveCentroid };
@@ -567,7 +623,7 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
     let to = Translation3::from(origin.coords).to_homogeneous();
     let from = Translation3::from(-origin.coords).to_homogeneous();
     let transform = to * local * from * settings.init;
-    Ok(RegistrationResult {
+    Ok(Once::Done(RegistrationResult {
         transform,
         voxel,
         convergence,
@@ -577,7 +633,7 @@ fn align_once(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Setting
         icp: icp_result.stages,
         conditioning: icp_result.conditioning,
         icp_start,
-    })
+    }))
 }
 
 fn check_cloud(name: &str, pts: &[Point3<f64>]) -> Result<()> {

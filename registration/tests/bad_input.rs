@@ -1,5 +1,7 @@
 //! Bad input never panics and never returns a silently wrong "converged".
 
+mod common;
+
 use nalgebra::{Point3, Rotation3, Vector3};
 use sitetwin_registration::pipeline::{align, Settings, VoxelSize};
 use sitetwin_registration::{Convergence, RegistrationError};
@@ -8,51 +10,34 @@ fn run(src: &[Point3<f64>], dst: &[Point3<f64>], s: &Settings) -> Result<Converg
     align(src, dst, s, &mut |_, _| {}).map(|r| r.convergence)
 }
 
-/// A small structured scene: a floor, two walls and a box (fully constrained).
-fn scene() -> Vec<Point3<f64>> {
-    let mut v = Vec::new();
-    for i in 0..40 {
-        for j in 0..40 {
-            let (a, b) = (i as f64 * 0.1, j as f64 * 0.1);
-            v.push(Point3::new(a, b, 0.0));
-            v.push(Point3::new(a, 0.0, b * 0.5));
-            v.push(Point3::new(0.0, a, b * 0.5));
-            if i < 10 && j < 10 {
-                v.push(Point3::new(2.0 + a * 0.5, 2.0 + b * 0.5, 0.5));
-            }
-        }
-    }
-    v
-}
-
 #[test]
 fn empty_and_tiny_clouds_are_errors() {
     let s = Settings::default();
     let one = vec![Point3::new(1.0, 2.0, 3.0)];
-    assert!(matches!(run(&[], &scene(), &s), Err(RegistrationError::InvalidInput(_))));
-    assert!(matches!(run(&scene(), &[], &s), Err(RegistrationError::InvalidInput(_))));
-    assert!(matches!(run(&one, &scene(), &s), Err(RegistrationError::InvalidInput(_))));
+    assert!(matches!(run(&[], &common::box_scene(), &s), Err(RegistrationError::InvalidInput(_))));
+    assert!(matches!(run(&common::box_scene(), &[], &s), Err(RegistrationError::InvalidInput(_))));
+    assert!(matches!(run(&one, &common::box_scene(), &s), Err(RegistrationError::InvalidInput(_))));
 }
 
 #[test]
 fn identical_points_and_nans_are_errors() {
     let s = Settings::default();
     let same = vec![Point3::new(1.0, 2.0, 3.0); 100];
-    let e = run(&same, &scene(), &s).unwrap_err();
+    let e = run(&same, &common::box_scene(), &s).unwrap_err();
     assert!(e.to_string().contains("identical"), "{e}");
-    let mut nan = scene();
+    let mut nan = common::box_scene();
     nan[17].y = f64::NAN;
-    let e = run(&nan, &scene(), &s).unwrap_err();
+    let e = run(&nan, &common::box_scene(), &s).unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
 }
 
 #[test]
 fn a_voxel_larger_than_the_cloud_is_an_error() {
     let s = Settings::default().with_voxel(VoxelSize::Fixed(100.0));
-    let e = run(&scene(), &scene(), &s).unwrap_err();
+    let e = run(&common::box_scene(), &common::box_scene(), &s).unwrap_err();
     assert!(matches!(e, RegistrationError::InvalidParameter(_)) && e.to_string().contains("smaller voxel"), "{e}");
     for bad in [0.0, -1.0, f64::NAN] {
-        assert!(run(&scene(), &scene(), &Settings::default().with_voxel(VoxelSize::Fixed(bad))).is_err());
+        assert!(run(&common::box_scene(), &common::box_scene(), &Settings::default().with_voxel(VoxelSize::Fixed(bad))).is_err());
     }
 }
 
@@ -75,7 +60,7 @@ fn collinear_clouds_do_not_panic() {
 #[test]
 fn mismatched_units_are_not_converged() {
     // The same scene in millimetres against metres: nothing overlaps at any sensible threshold.
-    let m = scene();
+    let m = common::box_scene();
     let mm: Vec<Point3<f64>> = m.iter().map(|p| Point3::from(p.coords * 1000.0)).collect();
     let r = run(&mm, &m, &Settings::default());
     assert!(!matches!(r, Ok(Convergence::Converged)), "{r:?}");
@@ -84,7 +69,7 @@ fn mismatched_units_are_not_converged() {
 #[test]
 fn a_known_small_perturbation_is_undone_by_icp() {
     // ICP alone (no global stage) from a 3° / 0.3 m perturbation of a fully constrained scene.
-    let dst = scene();
+    let dst = common::box_scene();
     let r = Rotation3::from_euler_angles(0.01, -0.02, 3f64.to_radians());
     let t = Vector3::new(0.2, -0.15, 0.1);
     // Source = inverse-perturbed target, so the true transform is (r, t).

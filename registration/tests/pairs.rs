@@ -72,4 +72,15 @@ fn serc_at_a_fine_voxel_falls_back_to_coarse_to_fine() {
     eprintln!("serc 0.1: {deg:.3}° {m:.4} m {:?} via {} at voxel {}", r.convergence, r.icp_start, r.voxel);
     assert!(r.convergence.is_converged());
     assert!(deg <= 0.3 && m <= 0.25, "{deg:.3}° / {m:.4} m");
+    assert_eq!(r.icp_start, "coarse");
+
+    // Told to go coarse first (as clouds of 2³³ descriptor pairs and more are), it skips the fine
+    // global stage that found nothing and gives the fallback's answer.
+    let s = Settings { coarse_first_pairs: Some(0), ..s };
+    let first = align(&p.source, &p.target, &s, &mut |_, _| {}).expect("registration runs");
+    let names = |r: &sitetwin_registration::pipeline::RegistrationResult| r.stages.iter().map(|s| s.name).collect::<Vec<_>>();
+    assert!(names(&r).contains(&"match") && names(&r).contains(&"coarse_match"), "{:?}", names(&r));
+    assert!(!names(&first).contains(&"match") && names(&first).contains(&"coarse_match"), "{:?}", names(&first));
+    assert_eq!((first.convergence, first.icp_start, first.voxel), (r.convergence, r.icp_start, r.voxel));
+    assert!((first.transform - r.transform).abs().max() < 1e-9, "{} vs {}", first.transform, r.transform);
 }

@@ -1,6 +1,6 @@
 //! Shared helpers of the registration integration tests and the `pairs` example: locating the
 //! shared data, reading the test pairs (binary PLY and LAZ) without depending on `io` (written in
-//! parallel), and GPS-sized perturbations.
+//! parallel), GPS-sized perturbations, and a small synthetic scene.
 #![allow(dead_code)]
 
 use std::path::PathBuf;
@@ -73,4 +73,21 @@ pub fn perturbed_start(pair: &Pair, yaw_deg: f64, tilt_deg: f64, shift: Vector3<
     let r = Rotation3::from_euler_angles(tilt_deg.to_radians(), 0.0, yaw_deg.to_radians()).to_homogeneous();
     let about = Translation3::from(c.coords).to_homogeneous() * r * Translation3::from(-c.coords).to_homogeneous();
     Translation3::from(shift).to_homogeneous() * about * pair.gt
+}
+
+/// A small structured scene: a floor, two walls and a box (fully constrained), 4 × 4 × 2 m.
+pub fn box_scene() -> Vec<Point3<f64>> {
+    let mut v = Vec::new();
+    for i in 0..40 {
+        for j in 0..40 {
+            let (a, b) = (i as f64 * 0.1, j as f64 * 0.1);
+            v.push(Point3::new(a, b, 0.0));
+            v.push(Point3::new(a, 0.0, b * 0.5));
+            v.push(Point3::new(0.0, a, b * 0.5));
+            if i < 10 && j < 10 {
+                v.push(Point3::new(2.0 + a * 0.5, 2.0 + b * 0.5, 0.5));
+            }
+        }
+    }
+    v
 }
