@@ -5,7 +5,9 @@
 //! truck/equipment orange, anything else grey), a stem up to about the object's height so it reads
 //! in a tilted view, the last `TRAIL_LENGTH` positions of each id as a fading trail, and the 2σ
 //! ellipse of its xy covariance. A predicted or degraded object gets a hollow ring instead of a disc
-//! and a label that says so; a predicted one also gets a dashed ellipse. Trails are kept here across
+//! and a label that says so; a predicted one also gets a dashed ellipse. A stored position replayed
+//! from the history that the server has not yet revised with its smoothed one (`smoothed: false`:
+//! the newest seconds of a running site) says `unsmoothed` in its label. Trails are kept here across
 //! `setObjects` calls (the caller sends snapshots) and dropped for ids that leave the scene.
 //!
 //! User markers (e.g. calibration correspondences) are diamonds with a label and an optional colour.
@@ -51,6 +53,7 @@ export class ObjectMarkers {
         covariance: o.covariance,
         predicted: o.predicted === true,
         degraded: o.degraded === true,
+        unsmoothed: o.smoothed === false,
         label: typeof o.label === 'string' && o.label ? o.label : String(o.id),
       });
     }
@@ -100,7 +103,7 @@ export class ObjectMarkers {
         g.polyline(ellipsePoints(o.position, ellipse, 48), [color[0], color[1], color[2], 0.9], { closed: true, dashed: o.predicted });
       }
       sprites.push({ position: o.position, color, size: MARKER_PX, shape: flagged ? 'ring' : 'disc' });
-      const flags = [o.predicted && 'predicted', o.degraded && 'degraded'].filter(Boolean);
+      const flags = [o.predicted && 'predicted', o.degraded && 'degraded', o.unsmoothed && 'unsmoothed'].filter(Boolean);
       labels.push({
         key: `object:${o.id}`,
         position: top,
