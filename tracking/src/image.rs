@@ -25,110 +25,40 @@ impl fmt::Display for ImageSizeError {
 
 impl std::error::Error for ImageSizeError {}
 
-/// An 8-bit RGB image, rows top to bottom, pixels interleaved `R, G, B`.
+/// An 8-bit image of `C` interleaved channels, rows top to bottom, tightly packed: the one layout
+/// behind [`RgbImage`] and [`GrayImage`], which differ only in what a pixel is.
 #[derive(Clone, PartialEq, Eq)]
-pub struct RgbImage {
+pub struct Image<const C: usize> {
     width: u32,
     height: u32,
     data: Vec<u8>,
 }
 
-impl fmt::Debug for RgbImage {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "RgbImage({}×{})", self.width, self.height)
-    }
-}
-
-impl RgbImage {
-    /// An image over `data`, which must hold exactly `3 · width · height` bytes.
-    pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self, ImageSizeError> {
-        let expected = 3 * width as usize * height as usize;
-        if data.len() != expected {
-            return Err(ImageSizeError { expected, actual: data.len() });
-        }
-        Ok(RgbImage { width, height, data })
-    }
-
-    /// An image of one colour.
-    pub fn filled(width: u32, height: u32, rgb: [u8; 3]) -> Self {
-        let data = rgb.iter().copied().cycle().take(3 * width as usize * height as usize).collect();
-        RgbImage { width, height, data }
-    }
-
-    /// Width in pixels.
-    pub fn width(&self) -> u32 {
-        self.width
-    }
-
-    /// Height in pixels.
-    pub fn height(&self) -> u32 {
-        self.height
-    }
-
-    /// The interleaved bytes.
-    pub fn as_bytes(&self) -> &[u8] {
-        &self.data
-    }
-
-    /// The interleaved bytes, writable.
-    pub fn as_bytes_mut(&mut self) -> &mut [u8] {
-        &mut self.data
-    }
-
-    /// The buffer, given back.
-    pub fn into_bytes(self) -> Vec<u8> {
-        self.data
-    }
-
-    /// The pixel at column `x`, row `y` (panics outside the image, like slice indexing).
-    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
-        let i = 3 * (y as usize * self.width as usize + x as usize);
-        [self.data[i], self.data[i + 1], self.data[i + 2]]
-    }
-
-    /// Sets the pixel at column `x`, row `y`.
-    pub fn set_pixel(&mut self, x: u32, y: u32, rgb: [u8; 3]) {
-        let i = 3 * (y as usize * self.width as usize + x as usize);
-        self.data[i..i + 3].copy_from_slice(&rgb);
-    }
-
-    /// Luma as OpenCV's `COLOR_RGB2GRAY` computes it (BT.601 weights 0.299, 0.587, 0.114, in the
-    /// same 14-bit fixed point, so grey values agree with OpenCV's to the unit).
-    pub fn to_gray(&self) -> GrayImage {
-        const R: u32 = 4899; // round(0.299 · 2¹⁴)
-        const G: u32 = 9617; // round(0.587 · 2¹⁴)
-        const B: u32 = 1868; // round(0.114 · 2¹⁴)
-        let data = self
-            .data
-            .chunks_exact(3)
-            .map(|p| ((p[0] as u32 * R + p[1] as u32 * G + p[2] as u32 * B + (1 << 13)) >> 14) as u8)
-            .collect();
-        GrayImage { width: self.width, height: self.height, data }
-    }
-}
+/// An 8-bit RGB image, rows top to bottom, pixels interleaved `R, G, B`.
+pub type RgbImage = Image<3>;
 
 /// An 8-bit single-channel image, rows top to bottom.
-#[derive(Clone, PartialEq, Eq)]
-pub struct GrayImage {
-    width: u32,
-    height: u32,
-    data: Vec<u8>,
-}
+pub type GrayImage = Image<1>;
 
-impl fmt::Debug for GrayImage {
+impl<const C: usize> fmt::Debug for Image<C> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "GrayImage({}×{})", self.width, self.height)
+        let kind = match C {
+            1 => "GrayImage",
+            3 => "RgbImage",
+            _ => "Image",
+        };
+        write!(f, "{kind}({}×{})", self.width, self.height)
     }
 }
 
-impl GrayImage {
-    /// An image over `data`, which must hold exactly `width · height` bytes.
+impl<const C: usize> Image<C> {
+    /// An image over `data`, which must hold exactly `C · width · height` bytes.
     pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self, ImageSizeError> {
-        let expected = width as usize * height as usize;
+        let expected = C * width as usize * height as usize;
         if data.len() != expected {
             return Err(ImageSizeError { expected, actual: data.len() });
         }
-        Ok(GrayImage { width, height, data })
+        Ok(Image { width, height, data })
     }
 
     /// Width in pixels.
@@ -141,7 +71,7 @@ impl GrayImage {
         self.height
     }
 
-    /// The bytes, row by row.
+    /// The bytes, row by row, channels interleaved.
     pub fn as_bytes(&self) -> &[u8] {
         &self.data
     }
@@ -156,9 +86,50 @@ impl GrayImage {
         self.data
     }
 
+    /// Where the pixel at column `x`, row `y` starts in the bytes.
+    fn offset(&self, x: u32, y: u32) -> usize {
+        C * (y as usize * self.width as usize + x as usize)
+    }
+}
+
+impl RgbImage {
+    /// An image of one colour.
+    pub fn filled(width: u32, height: u32, rgb: [u8; 3]) -> Self {
+        let data = rgb.iter().copied().cycle().take(3 * width as usize * height as usize).collect();
+        Image { width, height, data }
+    }
+
+    /// The pixel at column `x`, row `y` (panics outside the image, like slice indexing).
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = self.offset(x, y);
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    /// Sets the pixel at column `x`, row `y`.
+    pub fn set_pixel(&mut self, x: u32, y: u32, rgb: [u8; 3]) {
+        let i = self.offset(x, y);
+        self.data[i..i + 3].copy_from_slice(&rgb);
+    }
+
+    /// Luma as OpenCV's `COLOR_RGB2GRAY` computes it (BT.601 weights 0.299, 0.587, 0.114, in the
+    /// same 14-bit fixed point, so grey values agree with OpenCV's to the unit).
+    pub fn to_gray(&self) -> GrayImage {
+        const R: u32 = 4899; // round(0.299 · 2¹⁴)
+        const G: u32 = 9617; // round(0.587 · 2¹⁴)
+        const B: u32 = 1868; // round(0.114 · 2¹⁴)
+        let data = self
+            .data
+            .chunks_exact(3)
+            .map(|p| ((p[0] as u32 * R + p[1] as u32 * G + p[2] as u32 * B + (1 << 13)) >> 14) as u8)
+            .collect();
+        Image { width: self.width, height: self.height, data }
+    }
+}
+
+impl GrayImage {
     /// The value at column `x`, row `y` (panics outside the image).
     pub fn get(&self, x: u32, y: u32) -> u8 {
-        self.data[y as usize * self.width as usize + x as usize]
+        self.data[self.offset(x, y)]
     }
 }
 
@@ -170,6 +141,7 @@ mod tests {
     fn a_buffer_of_the_wrong_size_is_refused() {
         assert_eq!(RgbImage::new(2, 2, vec![0; 11]).unwrap_err(), ImageSizeError { expected: 12, actual: 11 });
         assert!(GrayImage::new(2, 3, vec![0; 6]).is_ok());
+        assert_eq!(format!("{:?} {:?}", RgbImage::filled(4, 2, [0; 3]), GrayImage::new(1, 1, vec![0]).unwrap()), "RgbImage(4×2) GrayImage(1×1)");
     }
 
     #[test]
