@@ -221,7 +221,10 @@ pub(crate) fn first_hit(grid: &Grid, o: &Vector3<f64>, d: &Vector3<f64>, tau: f6
     'bricks: loop {
         let b = walk.brick();
         let brick = match walk.visit(grid, o, d, b, t_end) {
-            Visit::Voxels(brick) => brick,
+            Visit::Voxels(brick) => {
+                grid.prefetch(brick);
+                brick
+            }
             Visit::Jump(empty) => match walk.leave_box(grid, o, d, empty) {
                 Some(t) if t < t_end => continue 'bricks,
                 _ => return done(&search),

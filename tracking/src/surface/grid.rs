@@ -355,6 +355,29 @@ impl Grid {
         }
     }
 
+    /// Asks the cache for what a walk through `brick` reads after its bits: the filled-voxel masks,
+    /// the offset table and the first points. In a random order of rays each of them is a miss, and
+    /// each depends on the one before (bits → offsets → points); asked for together, they arrive
+    /// together. A hint only: it changes no result.
+    #[inline]
+    pub fn prefetch(&self, brick: &Brick) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            let lines = [
+                brick.filled.as_ptr().cast::<i8>(),
+                self.offsets.as_ptr().wrapping_add(brick.first_offset as usize).cast::<i8>(),
+                self.points.as_ptr().wrapping_add(brick.first_point as usize).cast::<i8>(),
+            ];
+            for line in lines {
+                // SAFETY: a prefetch is a hint; it never faults, whatever the address.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(line) };
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = brick;
+    }
+
     /// Whether fine voxel `v` (inside the grid, in `brick`) is set.
     #[inline]
     pub fn is_set(brick: &Brick, v: [i64; 3]) -> bool {
