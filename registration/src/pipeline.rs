@@ -335,11 +335,11 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
     let first = match align_once(source, target, settings, settings.coarse_first_pairs, progress)? {
         Once::Done(first) => first,
         Once::Large { voxel, stages } => {
-            if let Some(kept) = coarse_to_fine(source, target, settings, voxel, stages.clone())? {
+            if let Some(kept) = coarse_to_fine(source, target, settings, voxel, stages.clone(), progress)? {
                 return Ok(kept);
             }
             // The coarse stage found nothing it could trust: the fine global stage after all.
-            let Once::Done(mut fine) = align_once(source, target, settings, None, &mut |_, _| {})? else {
+            let Once::Done(mut fine) = align_once(source, target, settings, None, progress)? else {
                 unreachable!("align_once defers the global stage only when asked to")
             };
             fine.stages = stages.into_iter().chain(fine.stages).collect();
@@ -350,20 +350,22 @@ pub fn align(source: &[Point3<f64>], target: &[Point3<f64>], settings: &Settings
         return Ok(first);
     }
     let stages = first.stages.clone();
-    Ok(coarse_to_fine(source, target, settings, first.voxel, stages)?.unwrap_or(first))
+    Ok(coarse_to_fine(source, target, settings, first.voxel, stages, &mut |_, _| {})?.unwrap_or(first))
 }
 
 /// The global stage at [`COARSE_FACTOR`] × `voxel`, refined by ICP at `voxel`, with the stages run
 /// so far (`stages`) first in its stage list; `None` when it does not converge within the prior.
+/// `progress` sees the coarse pass from 5 to 60 % and the refinement from 60 to 100 %.
 fn coarse_to_fine(
     source: &[Point3<f64>],
     target: &[Point3<f64>],
     settings: &Settings,
     voxel: f64,
     mut stages: Vec<StageReport>,
+    progress: Progress<'_>,
 ) -> Result<Option<RegistrationResult>> {
     let coarse_settings = Settings { voxel: VoxelSize::Fixed(voxel * COARSE_FACTOR), coarse_first_pairs: None, ..settings.clone() };
-    let coarse = match align_once(source, target, &coarse_settings, None, &mut |_, _| {}) {
+    let coarse = match align_once(source, target, &coarse_settings, None, &mut |stage, f| progress(stage, (0.05 + 0.55 * f).min(0.6))) {
         Ok(Once::Done(coarse)) if coarse.convergence.is_converged() => coarse,
         _ => return Ok(None),
     };
@@ -385,7 +387,7 @@ fn coarse_to_fine(
     // Refine at the requested voxel; if that does not converge (data noisier than the fine voxel:
     // SERC's airborne-vs-drone pair fits only 15 % of points within 0.1 m even at the ground truth),
     // the coarse answer stands, reported at its own voxel.
-    let mut kept = match align_once(source, target, &fine_settings, None, &mut |_, _| {}) {
+    let mut kept = match align_once(source, target, &fine_settings, None, &mut |stage, f| progress(stage, 0.6 + 0.4 * f)) {
         Ok(Once::Done(fine)) if fine.convergence.is_converged() && admitted(&fine.transform) => {
             stages.extend(fine.stages.iter().cloned());
             RegistrationResult { global: coarse.global.clone(), ..fine }
@@ -394,6 +396,7 @@ fn coarse_to_fine(
     };
     kept.stages = stages;
     kept.icp_start = "coarse";
+    progress("done", 1.0);
     Ok(Some(kept))
 }
 

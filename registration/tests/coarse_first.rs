@@ -26,3 +26,17 @@ fn a_coarse_voxel_too_large_for_the_clouds_falls_back_to_the_requested_one() {
     assert_eq!(names[2..], a.stages.iter().map(|s| s.name).collect::<Vec<_>>());
     assert!(names.contains(&"match") && !names.iter().any(|n| n.starts_with("coarse_")), "{names:?}");
 }
+
+#[test]
+fn coarse_first_reports_its_progress_to_the_end() {
+    let dst = common::box_scene();
+    let src: Vec<Point3<f64>> = dst.iter().map(|p| Point3::new(p.x + 0.05, p.y - 0.03, p.z)).collect();
+    // At 0.1 m the coarse voxel (0.5 m) still registers the scene.
+    let s = Settings { coarse_first_pairs: Some(0), ..Settings::default().with_voxel(VoxelSize::Fixed(0.1)) };
+    let mut seen: Vec<(String, f64)> = Vec::new();
+    let r = align(&src, &dst, &s, &mut |stage, f| seen.push((stage.to_string(), f))).expect("registration runs");
+    assert_eq!(r.icp_start, "coarse", "{:?}", r.convergence);
+    assert!(seen.windows(2).all(|w| w[1].1 >= w[0].1), "progress goes backwards: {seen:?}");
+    assert_eq!(seen.last().map(|(s, f)| (s.as_str(), *f)), Some(("done", 1.0)), "{seen:?}");
+    assert!(seen.iter().any(|(s, _)| s == "fpfh"), "the coarse pass's stages are reported: {seen:?}");
+}
