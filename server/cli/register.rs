@@ -111,7 +111,7 @@ pub fn run(args: &RegisterArgs) -> Result<(), CliError> {
     let mut progress = |stage: &str, f: f64| {
         if tty {
             let n = (f * 30.0) as usize;
-            eprint!("\r[{}{}] {:3.0}% {stage:<12}", "#".repeat(n), " ".repeat(30 - n.min(30)), f * 100.0);
+            eprint!("\r[{}{}] {:3.0}% {stage:<18}", "#".repeat(n), " ".repeat(30 - n.min(30)), f * 100.0);
             if f >= 1.0 {
                 eprintln!();
             }
@@ -180,10 +180,10 @@ pub fn to_json(r: &RegistrationResult, load_seconds: f64) -> serde_json::Value {
 
 fn table(r: &RegistrationResult, load: f64) -> String {
     let mut s = String::new();
-    s += &format!("{:<12} {:>10} {:>10} {:>9}\n", "stage", "source", "target", "seconds");
-    s += &format!("{:<12} {:>10} {:>10} {:>9.3}\n", "load", "", "", load);
+    s += &format!("{:<18} {:>10} {:>10} {:>9}\n", "stage", "source", "target", "seconds");
+    s += &format!("{:<18} {:>10} {:>10} {:>9.3}\n", "load", "", "", load);
     for st in &r.stages {
-        s += &format!("{:<12} {:>10} {:>10} {:>9.3}\n", st.name, st.points[0], st.points[1], st.seconds);
+        s += &format!("{:<18} {:>10} {:>10} {:>9.3}\n", st.name, st.points[0], st.points[1], st.seconds);
     }
     s += &format!("\nvoxel {:.4} m, status {:?}, ICP from {}\n", r.voxel, r.convergence, r.icp_start);
     s += &format!("{:>12} {:>9} {:>12}\n", "threshold m", "fitness", "inlier RMSE");
